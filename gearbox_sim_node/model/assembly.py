@@ -1,0 +1,282 @@
+"""Assembly of the gear-shaft-bearing model (paper Eq. 22): two Timoshenko shafts, four bearings, one mesh.
+
+Layout: shaft 1 (pinion) and shaft 2 (wheel) lie along z, each with ``n`` equal elements and ``n + 1`` nodes;
+node-major DOFs ``[x, y, z, theta_x, theta_y, theta_z]`` per node, shaft 1 first. The gears sit at the mid-span
+node, the bearings at both end nodes. The linear part used for modes, modal reduction and the reference
+integrator is ``M q'' + C q' + K q``, with K = shafts + bearings (linear) + mean mesh stiffness along the
+nominal mesh direction, and C = alpha M + beta K (Rayleigh, for ``shafts.rayleigh_damping_ratio`` at the first
+two flexible modes). The bearing and mesh dampers and every nonlinearity are applied by the force law in
+``solver/forces.py`` at the 24 nonlinear DOFs: the 12 gear DOFs and x, y, z of the four bearing nodes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import scipy.linalg
+
+from ..signals import BEARING_NAMES
+from . import tvms
+from .bearing import BearingElement
+from .gear import GearBody, GearPairGeometry, gear_bodies_from_config
+from .mesh import equivalent_mass, fill_mesh_direction, mesh_direction
+from .shaft import ShaftSection, assemble_uniform_shaft
+
+DOF_NAMES = ("x", "y", "z", "theta_x", "theta_y", "theta_z")
+CASE_CODES = {"tooth_only": 0, "uncoupled": 1, "coupled": 2}
+RIGID_MODE_HZ = 1.0  # modes below this are the free rolling of the gear pair (no torsional restraint)
+
+
+@dataclass(frozen=True)
+class MeshParameters:
+    """Everything the mesh force law needs, in SI units (rad for angles)."""
+
+    rb1: float
+    rb2: float
+    base_helix_angle: float
+    centre_distance: float  # l_0
+    position_angle: float  # phi_0
+    pressure_angle: float  # alpha_0 (transverse)
+    drive_sign: int
+    stiffness_mean: float  # s * k_mean
+    stiffness_amplitude: float  # s * k_amp
+    damping: float  # c_m
+    half_backlash: float  # b0
+    te_amplitude: float
+    te_phase: float
+    tvms_table: np.ndarray  # zero-mean, unit-amplitude shape over one mesh period
+
+    @property
+    def nominal_line_of_action_angle(self) -> float:
+        return self.pressure_angle - self.drive_sign * self.position_angle
+
+    @property
+    def nominal_direction(self) -> np.ndarray:
+        return mesh_direction(self.nominal_line_of_action_angle, self.drive_sign, self.base_helix_angle, self.rb1,
+                              self.rb2)
+
+
+class GearboxModel:
+    """The assembled finite-element model. Build with :meth:`from_config`."""
+
+    def __init__(self, cfg: dict):
+        self.config = cfg
+        self.case = cfg["model"]["case"]
+        self.case_code = CASE_CODES[self.case]
+        g, s, b, m = cfg["gears"], cfg["shafts"], cfg["bearings"], cfg["mesh"]
+        self.geometry = GearPairGeometry.from_config(g)
+        self.pinion, self.wheel = gear_bodies_from_config(g, self.geometry)
+        self.section = ShaftSection(outer_diameter=s["outer_diameter"], inner_diameter=s["inner_diameter"],
+                                    young_modulus=s["young_modulus"], density=s["density"],
+                                    poisson_ratio=s["poisson_ratio"])
+        self.bearing = BearingElement.from_config(b)
+        self.elements_per_shaft = s["elements"]
+        self.nodes_per_shaft = s["elements"] + 1
+        self.n_dof = 2 * 6 * self.nodes_per_shaft
+        self.gear_node = s["elements"] // 2  # mid-span (nearest node below mid-span for an odd count)
+        self.bearing_nodes = (0, s["elements"])
+
+        rb1, rb2 = self.geometry.base_radii
+        k_mean = m["stiffness_scale"] * m["stiffness_mean"]
+        self.mesh = MeshParameters(
+            rb1=rb1, rb2=rb2, base_helix_angle=self.geometry.base_helix_angle,
+            centre_distance=self.geometry.centre_distance, position_angle=math.radians(g["position_angle_deg"]),
+            pressure_angle=self.geometry.transverse_pressure_angle, drive_sign=g["drive_direction"],
+            stiffness_mean=k_mean, stiffness_amplitude=m["stiffness_scale"] * m["stiffness_amplitude"],
+            damping=2.0 * m["damping_ratio"] * math.sqrt(
+                k_mean * equivalent_mass(self.pinion.polar_inertia, self.wheel.polar_inertia, rb1, rb2)),
+            half_backlash=m["half_backlash"], te_amplitude=m["te_amplitude"], te_phase=m["te_phase"],
+            tvms_table=tvms.tvms_table(m["stiffness_waveform"], self.geometry.contact_ratio_profile,
+                                       self.geometry.contact_ratio_face),
+        )
+        self.input_torque = cfg["load"]["input_torque"]
+        self._assemble()
+
+    @classmethod
+    def from_config(cls, cfg: dict) -> "GearboxModel":
+        return cls(cfg)
+
+    # -- indexing -------------------------------------------------------------------------------------------
+    def dof(self, shaft: int, node: int, name: str) -> int:
+        """Global index of DOF ``name`` of ``node`` on ``shaft`` (0 pinion shaft, 1 wheel shaft)."""
+        return (shaft * self.nodes_per_shaft + node) * 6 + DOF_NAMES.index(name)
+
+    @cached_property
+    def labels(self) -> list[str]:
+        """One label per DOF, e.g. ``shaft1.node10.theta_z (pinion)``."""
+        out = []
+        for shaft in range(2):
+            for node in range(self.nodes_per_shaft):
+                tag = ""
+                if node == self.gear_node:
+                    tag = " (pinion)" if shaft == 0 else " (wheel)"
+                elif node in self.bearing_nodes:
+                    tag = f" ({BEARING_NAMES[2 * shaft + self.bearing_nodes.index(node)]} bearing)"
+                out.extend(f"shaft{shaft + 1}.node{node:02d}.{d}{tag}" for d in DOF_NAMES)
+        return out
+
+    @cached_property
+    def gear_dofs(self) -> np.ndarray:
+        """The 12 mesh-element DOFs in the order of Eq. 3."""
+        return np.array([self.dof(sh, self.gear_node, d) for sh in range(2) for d in DOF_NAMES])
+
+    @cached_property
+    def bearing_dofs(self) -> np.ndarray:
+        """x, y, z of the four bearing nodes, in the order of ``signals.BEARING_NAMES``."""
+        return np.array([self.dof(sh, node, d) for sh in range(2) for node in self.bearing_nodes
+                         for d in ("x", "y", "z")])
+
+    @cached_property
+    def nonlinear_dofs(self) -> np.ndarray:
+        return np.concatenate([self.gear_dofs, self.bearing_dofs])
+
+    # -- matrices -------------------------------------------------------------------------------------------
+    def _assemble(self) -> None:
+        n = self.n_dof
+        ms, ks = assemble_uniform_shaft(self.section, self.config["shafts"]["length"], self.elements_per_shaft)
+        half = ms.shape[0]
+        M = np.zeros((n, n))
+        K_shaft = np.zeros((n, n))
+        for shaft in range(2):
+            sl = slice(shaft * half, (shaft + 1) * half)
+            M[sl, sl] = ms
+            K_shaft[sl, sl] = ks
+        for shaft, body in enumerate((self.pinion, self.wheel)):
+            idx = [self.dof(shaft, self.gear_node, d) for d in DOF_NAMES]
+            M[idx, idx] += [body.mass, body.mass, body.mass, body.diametral_inertia, body.diametral_inertia,
+                            body.polar_inertia]
+        K_bearing = np.zeros((n, n))
+        C_bearing = np.zeros((n, n))
+        kb, cb = np.diag(self.bearing.stiffness_matrix()), np.diag(self.bearing.damping_matrix())
+        for shaft in range(2):
+            for node in self.bearing_nodes:
+                idx = [self.dof(shaft, node, d) for d in DOF_NAMES]
+                K_bearing[idx, idx] += kb
+                C_bearing[idx, idx] += cb
+        v0 = self.mesh.nominal_direction
+        g = self.gear_dofs
+        K_mesh = np.zeros((n, n))
+        K_mesh[np.ix_(g, g)] = self.mesh.stiffness_mean * np.outer(v0, v0)
+        C_mesh = np.zeros((n, n))
+        C_mesh[np.ix_(g, g)] = self.mesh.damping * np.outer(v0, v0)
+
+        self.M = M
+        self.K_shaft = K_shaft
+        self.K_bearing = K_bearing
+        self.K_mesh = K_mesh
+        self.K = K_shaft + K_bearing + K_mesh
+        self.C_dampers = C_bearing + C_mesh  # applied by the force law in the simulation
+        self.P0 = np.zeros(n)
+        drive = self.mesh.drive_sign
+        self.P0[self.dof(0, self.gear_node, "theta_z")] = drive * self.input_torque
+        # The wheel's load torque balances the input through the mesh: T2 = T1 rb2 / rb1, acting about +z in the
+        # global frame for drive = +1 (the mesh turns the wheel about -z).
+        self.P0[self.dof(1, self.gear_node, "theta_z")] = drive * self.input_torque * self.mesh.rb2 / self.mesh.rb1
+
+        w, _ = self._eig()
+        flexible = w[w > (2 * math.pi * RIGID_MODE_HZ) ** 2]
+        w1, w2 = math.sqrt(flexible[0]), math.sqrt(flexible[1])
+        zeta = self.config["shafts"]["rayleigh_damping_ratio"]
+        self.rayleigh_alpha = 2.0 * zeta * w1 * w2 / (w1 + w2)
+        self.rayleigh_beta = 2.0 * zeta / (w1 + w2)
+        self.C = self.rayleigh_alpha * M + self.rayleigh_beta * self.K
+
+    def _eig(self):
+        if not hasattr(self, "_eig_cache"):
+            w, v = scipy.linalg.eigh(self.K, self.M)
+            self._eig_cache = (np.clip(w, 0.0, None), v)
+        return self._eig_cache
+
+    # -- modes ----------------------------------------------------------------------------------------------
+    def natural_frequencies(self, include_rigid: bool = False) -> np.ndarray:
+        """Undamped natural frequencies (Hz) of the linear part, ascending."""
+        w, _ = self._eig()
+        f = np.sqrt(w) / (2 * math.pi)
+        return f if include_rigid else f[f > RIGID_MODE_HZ]
+
+    def mode_shapes(self, include_rigid: bool = False) -> np.ndarray:
+        """Mass-normalised mode shapes (columns), matching :meth:`natural_frequencies`."""
+        w, v = self._eig()
+        return v if include_rigid else v[:, np.sqrt(w) / (2 * math.pi) > RIGID_MODE_HZ]
+
+    def rigid_modes(self) -> np.ndarray:
+        w, v = self._eig()
+        return v[:, np.sqrt(w) / (2 * math.pi) <= RIGID_MODE_HZ]
+
+    def describe_mode(self, shape: np.ndarray) -> str:
+        """Dominant DOF type by kinetic-energy share: e.g. 'torsion (shaft1 62%, shaft2 30%)'."""
+        energy = shape * (self.M @ shape)
+        kinds = {"lateral": ("x", "y"), "axial": ("z",), "tilt": ("theta_x", "theta_y"), "torsion": ("theta_z",)}
+        per_dof = energy.reshape(2, self.nodes_per_shaft, 6).sum(axis=1)  # shaft x dof
+        total = per_dof.sum()
+        shares = {k: per_dof[:, [DOF_NAMES.index(d) for d in ds]].sum() / total for k, ds in kinds.items()}
+        kind = max(shares, key=shares.get)
+        cols = [DOF_NAMES.index(d) for d in kinds[kind]]
+        s1, s2 = (per_dof[sh, cols].sum() / total for sh in range(2))
+        return f"{kind} {shares[kind] * 100:.0f}% (shaft1 {s1 * 100:.0f}%, shaft2 {s2 * 100:.0f}%)"
+
+    # -- statics --------------------------------------------------------------------------------------------
+    def static_equilibrium(self, max_iterations: int = 100) -> np.ndarray:
+        """Static deflection under the input and load torques, with the mesh and bearing dead zones at the
+        nominal geometry (no transmission error, mean stiffness), by an active-set iteration on the piecewise
+        linear problem. The free rolling mode is held at zero."""
+        v0 = self.mesh.nominal_direction
+        g, bdofs = self.gear_dofs, self.bearing_dofs
+        kb = np.tile(self.bearing.translational_stiffness, 4)
+        cl = np.tile(self.bearing.translational_clearance, 4)
+        if self.case == "tooth_only":
+            cl = np.zeros_like(cl)
+        rigid = self.rigid_modes()
+        K_rigid = self.M @ rigid @ rigid.T @ self.M * self.mesh.stiffness_mean
+        K_base = self.K_shaft + self.K_bearing - self._translational_bearing_matrix() + K_rigid
+        mesh_state, bearing_state = 1, np.zeros(12)
+        q = np.zeros(self.n_dof)
+        for _ in range(max_iterations):
+            K_t = K_base.copy()
+            rhs = self.P0.copy()
+            if mesh_state != 0:
+                K_t[np.ix_(g, g)] += self.mesh.stiffness_mean * np.outer(v0, v0)
+                rhs[g] += mesh_state * self.mesh.stiffness_mean * self.mesh.half_backlash * v0
+            for j, dof in enumerate(bdofs):
+                if bearing_state[j] != 0:
+                    K_t[dof, dof] += kb[j]
+                    rhs[dof] += bearing_state[j] * kb[j] * cl[j]
+            q = np.linalg.solve(K_t, rhs)
+            delta = v0 @ q[g]
+            new_mesh = 1 if delta > self.mesh.half_backlash else (-1 if delta < -self.mesh.half_backlash else 0)
+            u = q[bdofs]
+            new_bearing = np.where(u > cl, 1.0, np.where(u < -cl, -1.0, 0.0))
+            if new_mesh == mesh_state and np.array_equal(new_bearing, bearing_state):
+                return q
+            mesh_state, bearing_state = new_mesh, new_bearing
+        raise RuntimeError("static equilibrium: contact states did not settle")
+
+    def _translational_bearing_matrix(self) -> np.ndarray:
+        K = np.zeros((self.n_dof, self.n_dof))
+        kb = np.tile(self.bearing.translational_stiffness, 4)
+        K[self.bearing_dofs, self.bearing_dofs] = kb
+        return K
+
+    # -- derived quantities -----------------------------------------------------------------------------------
+    def mesh_direction_at(self, phi: float) -> np.ndarray:
+        out = np.empty(12)
+        fill_mesh_direction(phi, float(self.mesh.drive_sign), math.cos(self.mesh.base_helix_angle),
+                            math.sin(self.mesh.base_helix_angle), self.mesh.rb1, self.mesh.rb2, out)
+        return out
+
+    @property
+    def equivalent_mass(self) -> float:
+        return equivalent_mass(self.pinion.polar_inertia, self.wheel.polar_inertia, self.mesh.rb1, self.mesh.rb2)
+
+    @property
+    def static_mesh_force(self) -> float:
+        """F = T1 / (rb1 cos(beta_b)), N."""
+        return self.input_torque / (self.mesh.rb1 * math.cos(self.mesh.base_helix_angle))
+
+
+def gear_body_summary(body: GearBody) -> dict:
+    return {"mass_kg": body.mass, "polar_inertia_kg_m2": body.polar_inertia,
+            "diametral_inertia_kg_m2": body.diametral_inertia}

@@ -1,0 +1,51 @@
+"""Bearing element (paper Eq. 18-21): a node tied to ground by diagonal springs and dampers.
+
+DOF order of the node: [x, y, z, theta_x, theta_y, theta_z]. The translational springs carry the clearance
+dead zones of Eq. 21 (radial b1 on x and y, axial b2 on z) in the uncoupled and coupled cases; the tilt springs
+are linear and there is no torsional restraint (k_theta_z = 0, Table 3). The dampers act on x, y, z while the
+journal is in contact (the paper's C_b acts on the dead-zoned displacements of Eq. 20).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class BearingElement:
+    radial_stiffness: float  # N/m, k_xx = k_yy
+    axial_stiffness: float  # N/m, k_zz
+    tilt_stiffness: float  # N m/rad, k_theta_x = k_theta_y
+    damping: float  # N s/m on x, y, z
+    radial_clearance: float  # m, b1
+    axial_clearance: float  # m, b2
+
+    def stiffness_matrix(self) -> np.ndarray:
+        """Eq. 18 (6x6) with the bearings taken as linear."""
+        k = self.radial_stiffness
+        return np.diag([k, k, self.axial_stiffness, self.tilt_stiffness, self.tilt_stiffness, 0.0])
+
+    def damping_matrix(self) -> np.ndarray:
+        c = self.damping
+        return np.diag([c, c, c, 0.0, 0.0, 0.0])
+
+    @property
+    def translational_stiffness(self) -> np.ndarray:
+        return np.array([self.radial_stiffness, self.radial_stiffness, self.axial_stiffness])
+
+    @property
+    def translational_clearance(self) -> np.ndarray:
+        return np.array([self.radial_clearance, self.radial_clearance, self.axial_clearance])
+
+    @classmethod
+    def from_config(cls, bearings: dict) -> "BearingElement":
+        return cls(
+            radial_stiffness=bearings["radial_stiffness"] * bearings["radial_stiffness_scale"],
+            axial_stiffness=bearings["axial_stiffness"] * bearings["axial_stiffness_scale"],
+            tilt_stiffness=bearings["tilt_stiffness"],
+            damping=bearings["damping"],
+            radial_clearance=bearings["radial_clearance"],
+            axial_clearance=bearings["axial_clearance"],
+        )

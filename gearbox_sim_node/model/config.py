@@ -1,0 +1,293 @@
+"""Model configuration: the one declaration of every parameter, and its loader.
+
+Each parameter is declared once in :data:`SCHEMA` (section, key, type, accepted range, unit, meaning).
+``msg_configs/paper.yaml`` holds the values; :func:`load_config` reads a YAML file, applies dotted-key
+overrides (``mesh.half_backlash=4e-6``) and validates the result against the schema. Everything else in the
+package (the model, the CLI, the ROS node's parameter descriptors) reads parameters through this module.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import yaml
+
+PACKAGE_DIR = Path(__file__).resolve().parent.parent
+DEFAULT_CONFIG_PATH = PACKAGE_DIR / "msg_configs" / "paper.yaml"
+
+CASES = ("tooth_only", "uncoupled", "coupled")
+FIDELITIES = ("fe", "lumped")
+WAVEFORMS = ("harmonic", "rectangular", "helical")
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that also reads ``6e8`` and ``1.0e-6`` as floats (YAML 1.1 wants a dot and a signed exponent)."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
+
+
+def yaml_load(text: str):
+    return yaml.load(text, Loader=_Loader)
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, unknown, of the wrong type or out of range."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """Declaration of one parameter.
+
+    kind: "float", "int", "str" or "bool". ``low``/``high`` bound numbers (inclusive unless the matching
+    ``*_open`` flag is set); ``choices`` bounds strings; ``nullable`` allows ``null`` (meaning "derive it").
+    """
+
+    kind: str
+    unit: str
+    description: str
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+    choices: tuple | None = None
+    nullable: bool = False
+
+    def accepted(self) -> str:
+        if self.choices is not None:
+            text = "one of " + ", ".join(str(c) for c in self.choices)
+        else:
+            lo = "-inf" if self.low is None else f"{self.low:g}"
+            hi = "+inf" if self.high is None else f"{self.high:g}"
+            text = f"{self.kind} in {'(' if self.low_open else '['}{lo}, {hi}{')' if self.high_open or self.high is None else ']'}"
+        return text + (" or null" if self.nullable else "")
+
+
+def _pos(unit, description, **kw):  # strictly positive float
+    return Param("float", unit, description, low=0.0, low_open=True, **kw)
+
+
+def _nonneg(unit, description, **kw):
+    return Param("float", unit, description, low=0.0, **kw)
+
+
+SCHEMA: dict[str, dict[str, Param]] = {
+    "model": {
+        "case": Param("str", "", "nonlinearity case of paper section 3.2", choices=CASES),
+        "fidelity": Param("str", "", "fe: finite-element gear-shaft-bearing model; lumped: 1-DOF DTE model",
+                          choices=FIDELITIES),
+    },
+    "gears": {
+        "pinion_teeth": Param("int", "", "tooth number of the driving gear", low=5, high=500),
+        "wheel_teeth": Param("int", "", "tooth number of the driven gear", low=5, high=2000),
+        "normal_module": _pos("m", "normal module m_n", high=0.1),
+        "normal_pressure_angle_deg": Param("float", "deg", "normal pressure angle alpha_n", low=5.0, high=45.0),
+        "helix_angle_deg": Param("float", "deg", "helix angle beta", low=0.0, high=45.0),
+        "face_width": _pos("m", "face width", high=1.0),
+        "addendum_coefficient": _pos("", "addendum / m_n", high=2.0),
+        "dedendum_coefficient": _pos("", "dedendum / m_n of the basic rack", high=2.0),
+        "density": _pos("kg/m^3", "density of the gear bodies"),
+        "pinion_mass": _pos("kg", "pinion mass (null: solid disk)", nullable=True),
+        "pinion_polar_inertia": _pos("kg m^2", "pinion polar inertia (null: solid disk)", nullable=True),
+        "pinion_diametral_inertia": _pos("kg m^2", "pinion diametral inertia (null: solid disk)", nullable=True),
+        "wheel_mass": _pos("kg", "wheel mass (null: solid disk)", nullable=True),
+        "wheel_polar_inertia": _pos("kg m^2", "wheel polar inertia (null: solid disk)", nullable=True),
+        "wheel_diametral_inertia": _pos("kg m^2", "wheel diametral inertia (null: solid disk)", nullable=True),
+        "drive_direction": Param("int", "", "+1 drive flank (upper signs of Eq. 3), -1 reverse flank",
+                                 choices=(1, -1)),
+        "position_angle_deg": Param("float", "deg", "phi_0 of Eq. 2, wheel centre direction", low=-180.0,
+                                    high=180.0),
+    },
+    "mesh": {
+        "stiffness_mean": _pos("N/m", "mean mesh stiffness"),
+        "stiffness_amplitude": _nonneg("N/m", "mesh stiffness amplitude (max-min)/2"),
+        "stiffness_waveform": Param("str", "", "TVMS shape over a mesh period", choices=WAVEFORMS),
+        "stiffness_scale": _pos("", "mesh stiffness coefficient s (K_m = s K_m(t))", high=100.0),
+        "damping_ratio": _nonneg("", "mesh damping ratio xi", high=1.0),
+        "half_backlash": _nonneg("m", "half tooth backlash b0", high=1e-3),
+        "te_amplitude": _nonneg("m", "static transmission error amplitude e_m", high=1e-3),
+        "te_phase": Param("float", "rad", "transmission error phase phi_1", low=-2 * math.pi, high=2 * math.pi),
+    },
+    "shafts": {
+        "length": _pos("m", "shaft length (bearing to bearing)", high=10.0),
+        "outer_diameter": _pos("m", "outer diameter", high=2.0),
+        "inner_diameter": _nonneg("m", "inner diameter (0: solid)", high=2.0),
+        "young_modulus": _pos("Pa", "Young's modulus"),
+        "density": _pos("kg/m^3", "density"),
+        "poisson_ratio": Param("float", "", "Poisson ratio", low=0.0, high=0.5, high_open=True),
+        "elements": Param("int", "", "Timoshenko elements per shaft (even: gear at a node at mid-span)",
+                          low=1, high=200),
+        "rayleigh_damping_ratio": _nonneg("", "Rayleigh damping ratio at the first two flexible modes",
+                                          high=0.5),
+    },
+    "bearings": {
+        "radial_stiffness": _pos("N/m", "radial stiffness k_xx = k_yy"),
+        "axial_stiffness": _pos("N/m", "axial stiffness k_zz"),
+        "tilt_stiffness": _nonneg("N m/rad", "tilt stiffness k_theta_x = k_theta_y"),
+        "damping": _nonneg("N s/m", "damping on x, y, z"),
+        "radial_clearance": _nonneg("m", "radial clearance b1", high=1e-3),
+        "axial_clearance": _nonneg("m", "axial clearance b2", high=1e-3),
+        "radial_stiffness_scale": _pos("", "bearing stiffness coefficient r on k_xx, k_yy", high=100.0),
+        "axial_stiffness_scale": _pos("", "bearing stiffness coefficient r on k_zz", high=100.0),
+    },
+    "load": {
+        "input_torque": _nonneg("N m", "input torque on the pinion (the wheel carries the matching load)",
+                                high=1e5),
+        "speed_rpm": _pos("r/min", "pinion speed of a single run", high=1e5),
+        "max_speed_rpm": _pos("r/min", "highest accepted pinion speed", high=1e5),
+    },
+    "solver": {
+        "sample_rate_hz": Param("float", "Hz", "output sample rate (simulated time)", low=1000.0, high=1e7),
+        "substeps": Param("int", "", "integration steps per output sample", low=1, high=1000),
+        "modal_cutoff_hz": _pos("Hz", "highest retained linear mode frequency"),
+        "max_displacement": _pos("m", "bound on nonlinear DOFs beyond which the run is declared diverged"),
+    },
+}
+
+
+def _check_value(section: str, key: str, value: Any) -> Any:
+    """Validate one value against its declaration; return it normalised (int -> float where needed)."""
+    p = SCHEMA[section][key]
+    name = f"{section}.{key}"
+    if value is None:
+        if p.nullable:
+            return None
+        raise ConfigError(f"{name}: missing value; accepted: {p.accepted()}")
+    if p.kind == "str":
+        if not isinstance(value, str) or value not in p.choices:
+            raise ConfigError(f"{name}: got {value!r}; accepted: {p.accepted()}")
+        return value
+    if p.kind == "bool":
+        if not isinstance(value, bool):
+            raise ConfigError(f"{name}: got {value!r} ({type(value).__name__}); accepted: true or false")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{name}: got {value!r} ({type(value).__name__}); accepted: {p.accepted()}")
+    if p.kind == "int":
+        if isinstance(value, float):
+            if not value.is_integer():
+                raise ConfigError(f"{name}: got {value!r}, not a whole number; accepted: {p.accepted()}")
+            value = int(value)
+        if p.choices is not None and value not in p.choices:
+            raise ConfigError(f"{name}: got {value!r}; accepted: {p.accepted()}")
+    else:
+        value = float(value)
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(f"{name}: got {value!r}, not a finite number; accepted: {p.accepted()}")
+    if p.low is not None and (value < p.low or (p.low_open and value == p.low)):
+        raise ConfigError(f"{name}: got {value!r}, out of range; accepted: {p.accepted()}")
+    if p.high is not None and (value > p.high or (p.high_open and value == p.high)):
+        raise ConfigError(f"{name}: got {value!r}, out of range; accepted: {p.accepted()}")
+    return value
+
+
+def validate(raw: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """Check a nested mapping against :data:`SCHEMA` and return a normalised deep copy."""
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"configuration must be a mapping of sections, got {type(raw).__name__}")
+    unknown = sorted(set(raw) - set(SCHEMA))
+    if unknown:
+        raise ConfigError(f"unknown section(s): {', '.join(unknown)}; accepted: {', '.join(SCHEMA)}")
+    out: dict[str, dict[str, Any]] = {}
+    for section, params in SCHEMA.items():
+        values = raw.get(section)
+        if not isinstance(values, Mapping):
+            raise ConfigError(f"missing section '{section}' (keys: {', '.join(params)})")
+        unknown = sorted(set(values) - set(params))
+        if unknown:
+            raise ConfigError(f"unknown key(s) {', '.join(section + '.' + k for k in unknown)}; "
+                              f"accepted in '{section}': {', '.join(params)}")
+        missing = [k for k in params if k not in values]
+        if missing:
+            raise ConfigError(f"missing key(s) {', '.join(section + '.' + k for k in missing)}")
+        out[section] = {k: _check_value(section, k, values[k]) for k in params}
+    _check_consistency(out)
+    return out
+
+
+def _check_consistency(cfg: dict[str, dict[str, Any]]) -> None:
+    s = cfg["shafts"]
+    if s["inner_diameter"] >= s["outer_diameter"]:
+        raise ConfigError(f"shafts.inner_diameter: got {s['inner_diameter']!r}; accepted: "
+                          f"[0, shafts.outer_diameter = {s['outer_diameter']!r})")
+    if cfg["load"]["speed_rpm"] > cfg["load"]["max_speed_rpm"]:
+        raise ConfigError(f"load.speed_rpm: got {cfg['load']['speed_rpm']!r}; accepted: "
+                          f"(0, load.max_speed_rpm = {cfg['load']['max_speed_rpm']!r}]")
+    m = cfg["mesh"]
+    if m["stiffness_amplitude"] >= m["stiffness_mean"]:
+        raise ConfigError(f"mesh.stiffness_amplitude: got {m['stiffness_amplitude']!r}; accepted: "
+                          f"[0, mesh.stiffness_mean = {m['stiffness_mean']!r}) so that k_m(t) stays positive")
+
+
+def parse_override(text: str) -> tuple[str, str, Any]:
+    """Split ``section.key=value``; the value is parsed as YAML (numbers, null, strings)."""
+    if "=" not in text:
+        raise ConfigError(f"override {text!r}: expected section.key=value")
+    path, _, value_text = text.partition("=")
+    parts = path.strip().split(".")
+    if len(parts) != 2 or not all(parts):
+        raise ConfigError(f"override {text!r}: key must be section.key, e.g. mesh.half_backlash")
+    section, key = parts
+    if section not in SCHEMA:
+        raise ConfigError(f"override {text!r}: unknown section '{section}'; accepted: {', '.join(SCHEMA)}")
+    if key not in SCHEMA[section]:
+        raise ConfigError(f"override {text!r}: unknown key '{section}.{key}'; accepted in '{section}': "
+                          f"{', '.join(SCHEMA[section])}")
+    try:
+        value = yaml_load(value_text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"override {text!r}: value is not valid YAML ({exc})") from None
+    return section, key, value
+
+
+def apply_overrides(raw: Mapping[str, Any], overrides: Iterable[str | tuple[str, Any]] | Mapping[str, Any]):
+    """Return a copy of ``raw`` with overrides applied. Overrides are ``"a.b=v"`` strings, ``("a.b", v)`` pairs
+    or a ``{"a.b": v}`` mapping."""
+    cfg = copy.deepcopy(dict(raw))
+    items = overrides.items() if isinstance(overrides, Mapping) else overrides
+    for item in items:
+        if isinstance(item, str):
+            section, key, value = parse_override(item)
+        else:
+            dotted, value = item
+            section, key, _ = parse_override(f"{dotted}=null")
+        cfg.setdefault(section, {})
+        cfg[section] = dict(cfg[section])
+        cfg[section][key] = value
+    return cfg
+
+
+def read_yaml(path: str | Path) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file not found: {path}")
+    try:
+        data = yaml_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"config file {path} is not valid YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"config file {path} must hold a mapping of sections")
+    return data
+
+
+def load_config(path: str | Path | None = None, overrides=()) -> dict[str, dict[str, Any]]:
+    """Read, override and validate a model configuration (default: the paper's, ``msg_configs/paper.yaml``)."""
+    raw = read_yaml(DEFAULT_CONFIG_PATH if path is None else path)
+    return validate(apply_overrides(raw, overrides))
+
+
+def flatten(cfg: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """``{"mesh.half_backlash": 6e-6, ...}`` in schema order."""
+    return {f"{s}.{k}": cfg[s][k] for s in SCHEMA for k in SCHEMA[s]}
