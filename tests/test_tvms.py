@@ -134,11 +134,16 @@ def test_numba_scalar_interpolation_matches():
 @pytest.mark.parametrize("ea", [EPS_A, 1.01, 1.25, 1.5, 1.99, 2.3, 3.7])
 @pytest.mark.parametrize("n", [16, 100, 512, 4096])
 def test_rectangular_high_fraction(ea, n):
+    expected = ea - math.floor(ea)
+    if math.ceil(expected * n) in (0, n):
+        # the grid cannot see both levels (e.g. eps_alpha 1.99 on 16 samples): refused, not zeros
+        with pytest.raises(ValueError, match="n_samples"):
+            tvms.tvms_table("rectangular", ea, 0.0, n)
+        return
     w = tvms.tvms_table("rectangular", ea, 0.0, n)
     levels = np.unique(np.round(w, 12))
     assert len(levels) == 2
     frac_high = np.mean(np.isclose(w, w.max()))
-    expected = ea - math.floor(ea)
     assert abs(frac_high - expected) <= 1.0 / n
     # multi-pair contact starts at phase 0
     assert w[0] == w.max()
@@ -208,9 +213,29 @@ def test_helical_integer_overlap_is_constant(eb):
 def test_helical_smoother_than_rectangular():
     # trapezoid: the largest jump between adjacent samples shrinks with eps_beta
     n = 1024
-    jumps = [np.max(np.abs(np.diff(tvms.tvms_table("helical", EPS_A, eb, n), append=0)))
-             for eb in (0.0, 0.05, 0.2, 0.4)]
+    ebs = (0.0, 0.05, 0.2, 0.4)
+    jumps = []
+    for eb in ebs:
+        w = tvms.tvms_table("helical", EPS_A, eb, n)
+        jumps.append(np.max(np.abs(np.diff(w, append=w[0]))))   # periodic: include the wrap-around step
+    assert jumps[0] == pytest.approx(2.0)                         # rectangular: full jump in one sample
     assert all(j2 < j1 for j1, j2 in zip(jumps, jumps[1:]))
+    for eb, j in zip(ebs[1:], jumps[1:]):
+        assert j == pytest.approx(2.0 / (eb * n), rel=1e-9)       # ramp over eps_beta of the period
+
+
+def test_continuous_ptp_formula_matches_dense_sampling():
+    # the exact peak-to-peak used for the constant-shape decision agrees with a dense sampling
+    for ea in (1.42, 1.1, 1.83, 2.5):
+        for eb in (0.0, 0.1, 0.5, 0.75, 1.3, 2.6):
+            raw = tvms.helical_contact_length_table(ea, eb, 20000)
+            assert np.ptp(raw) == pytest.approx(tvms._continuous_ptp("helical", ea, eb), abs=1e-3)
+
+
+def test_too_coarse_grid_is_refused():
+    with pytest.raises(ValueError, match="n_samples"):
+        tvms.tvms_table("rectangular", 1.99, 0.0, 16)
+    assert np.ptp(tvms.tvms_table("rectangular", 1.99, 0.0, 128)) == pytest.approx(2.0)
 
 
 # ----------------------------------------------------------------------------- ISO 6336

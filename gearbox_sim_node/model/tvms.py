@@ -42,9 +42,13 @@ When the shape is constant over the period -- ``helical`` with an integer overla
 ``eps_beta`` (the box convolution of a 1-periodic function over an integer width is constant), or
 ``rectangular``/``helical`` with an integer ``eps_alpha`` -- the unit-amplitude normalisation is
 undefined. Choice made here: :func:`tvms_table` returns an array of **zeros** (the stiffness is then
-the constant ``k_mean``; physically correct for such gears) rather than raising. "Constant" means
-raw peak-to-peak below ``1e-9`` of the raw mean contact length; use :func:`helical_contact_length_table`
-to see the raw, unnormalised variation. Note the normalisation makes the waveform discontinuous in
+the constant ``k_mean``; physically correct for such gears) rather than raising. "Constant" is
+decided on the exact continuous shape, not on the samples: its peak-to-peak
+(``min(e, f, 1-f, 1-e)/eps_beta`` with ``f = frac(eps_alpha)``, ``e = frac(eps_beta)``) below ``1e-9``
+of ``max(eps_alpha, 1)``; use :func:`helical_contact_length_table` to see the raw, unnormalised
+variation. Conversely, a non-constant shape that the sample grid misses (e.g. ``eps_alpha = 1.99`` with
+16 samples: every sample falls in the double-contact interval) raises ``ValueError`` asking for a larger
+``n_samples`` instead of being silently returned as zeros. Note the normalisation makes the waveform discontinuous in
 the contact ratios at such points: for ``eps_beta`` just below 1 the raw variation is tiny but is
 still scaled up to unit amplitude, so ``k_amp`` must be chosen consistently by the caller.
 
@@ -150,11 +154,33 @@ def helical_contact_length_table(contact_ratio_profile: float, contact_ratio_fac
     return _contact_length(_positions(n), ea, eb)
 
 
-def _normalise(raw: np.ndarray) -> np.ndarray:
+def _continuous_ptp(waveform: str, eps_alpha: float, eps_beta: float) -> float:
+    """Exact peak-to-peak of the continuous raw shape (before sampling).
+
+    rectangular: 1 unless eps_alpha is an integer. helical: the pair count (duty f = frac(eps_alpha))
+    convolved with a box of width eps_beta = m + e (m integer, 0 <= e < 1) has peak-to-peak
+    ``min(e, f, 1 - f, 1 - e) / eps_beta`` (0 when f or e is 0 and m > 0).
+    """
+    if waveform == "harmonic":
+        return 2.0
+    f = eps_alpha - math.floor(eps_alpha)
+    if f == 0.0:
+        return 0.0
+    if waveform == "rectangular" or eps_beta == 0.0:
+        return 1.0
+    e = eps_beta - math.floor(eps_beta)
+    return min(e, f, 1.0 - f, 1.0 - e) / eps_beta
+
+
+def _normalise(raw: np.ndarray, ptp_continuous: float, scale: float, what: str) -> np.ndarray:
+    if ptp_continuous <= _CONSTANT_RTOL * scale:
+        return np.zeros_like(raw)
     mean = float(np.mean(raw))
     ptp = float(np.max(raw) - np.min(raw))
-    if ptp <= _CONSTANT_RTOL * max(abs(mean), 1.0):
-        return np.zeros_like(raw)
+    if ptp <= 0.25 * ptp_continuous:
+        raise ValueError(
+            f"n_samples={raw.shape[0]} is too small to resolve the {what} (the samples miss most of its "
+            f"variation); accepted range: larger n_samples, e.g. >= {max(_MIN_SAMPLES, 4 * raw.shape[0])}")
     w = (raw - mean) / (0.5 * ptp)
     # remove the last rounding residue of the mean (keeps |mean| ~ 1e-17)
     return w - np.mean(w)
@@ -177,7 +203,8 @@ def tvms_table(waveform: str, contact_ratio_profile: float, contact_ratio_face: 
     n_samples : number of samples per period (>= 16).
 
     Returns an array of zeros when the shape is constant (integer ``eps_beta`` for helical, integer
-    ``eps_alpha`` for rectangular/helical), see the module docstring.
+    ``eps_alpha`` for rectangular/helical), see the module docstring; raises ``ValueError`` if the
+    shape is not constant but ``n_samples`` is too coarse to see its variation.
 
     Because the sample mean is zero, the periodic piecewise-linear interpolant used by
     :func:`evaluate_stiffness` also has an exactly zero time average over a period.
@@ -193,7 +220,8 @@ def tvms_table(waveform: str, contact_ratio_profile: float, contact_ratio_face: 
         raw = _pair_count(s, ea)
     else:
         raw = _contact_length(s, ea, eb)
-    return _normalise(raw)
+    what = (f"{waveform} waveform with contact_ratio_profile={ea!r}, contact_ratio_face={eb!r}")
+    return _normalise(raw, _continuous_ptp(waveform, ea, eb), max(ea, 1.0), what)
 
 
 def periodic_interp_scalar(table, k_mean, k_amp, phase):

@@ -1,0 +1,149 @@
+"""The fast stepping kernel: exact modal propagation with the nonlinear forces at their physical DOFs.
+
+One call advances ``n_samples`` output samples of ``substeps`` steps each, over preallocated arrays, with the
+pinion speed ramping linearly across the call. Each step evaluates the nonlinear force law once (at the step's
+start), so an output row is the state at the start of its sample interval. Poincare strobe rows are written at
+every instant the mesh phase crosses a multiple of 2 pi, with the modal state interpolated inside the step by
+cubic Hermite interpolation.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .. import signals as sg
+from .forces import N_DIAG, N_NL, nonlinear_forces, write_channels
+
+STATUS_OK = 0
+STATUS_NONFINITE = 1
+STATUS_BOUND = 2
+STATUS_STROBE_OVERFLOW = 3
+TWO_PI = 2.0 * math.pi
+
+
+@njit(cache=True, fastmath=True)
+def _physical(rows, eta, eta_dot, u, w):
+    n_nl, nm = rows.shape
+    for r in range(n_nl):
+        su = 0.0
+        sw = 0.0
+        for i in range(nm):
+            su += rows[r, i] * eta[i]
+            sw += rows[r, i] * eta_dot[i]
+        u[r] = su
+        w[r] = sw
+
+
+@njit(cache=True, fastmath=True)
+def _modal_force(rows, F, g_static, g):
+    """g = g_static + rows^T F, looping along the contiguous rows."""
+    nm = g.shape[0]
+    for i in range(nm):
+        g[i] = g_static[i]
+    for r in range(rows.shape[0]):
+        fr = F[r]
+        for i in range(nm):
+            g[i] += rows[r, i] * fr
+
+
+@njit(cache=True)
+def _check(u, w, bound):
+    """Index of the first nonlinear DOF that is non-finite or beyond its ``bound[r]`` (-1: all fine); status."""
+    for r in range(u.shape[0]):
+        if not (math.isfinite(u[r]) and math.isfinite(w[r])):
+            return r, STATUS_NONFINITE
+        if abs(u[r]) > bound[r]:
+            return r, STATUS_BOUND
+    return -1, STATUS_OK
+
+
+@njit(cache=True)
+def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_end_rpm,
+              rows, eta, eta_dot, g_prev, clock, E, G, g_static,
+              mp, v0, table, bk, bc, bcl, bound,
+              out, strobe_out):
+    """Advance the modal state in place.
+
+    clock: float64[4] = [time (s), mesh phase in [0, 2 pi) (rad), has_previous_force (0/1), strobe count].
+    out: (n_samples, N_CHANNELS); strobe_out: (capacity, 1 + N_CHANNELS) rows of [time, channels...].
+    Returns (status, nonlinear DOF index or -1, time of failure)."""
+    nm = eta.shape[0]
+    u = np.empty(N_NL)
+    w = np.empty(N_NL)
+    F = np.empty(N_NL)
+    diag = np.empty(N_DIAG)
+    vs = np.empty(12)
+    g = np.empty(nm)
+    eta0 = np.empty(nm)
+    eta_dot0 = np.empty(nm)
+    ei = np.empty(nm)
+    edi = np.empty(nm)
+    n_steps = n_samples * substeps
+    t_start = clock[0]
+    t = t_start
+    phase = clock[1]
+    has_prev = clock[2] > 0.5
+    n_strobe = 0
+    capacity = strobe_out.shape[0]
+    for k in range(n_steps):
+        t = t_start + k * step
+        speed = speed_start_rpm + (speed_end_rpm - speed_start_rpm) * (k + 0.5) / n_steps
+        omega_m = TWO_PI * pinion_teeth * speed / 60.0
+        _physical(rows, eta, eta_dot, u, w)
+        bad, status = _check(u, w, bound)
+        if bad >= 0:
+            clock[0] = t
+            clock[1] = phase
+            clock[3] = n_strobe
+            return status, bad, t
+        nonlinear_forces(u, w, phase, omega_m, mp, v0, table, bk, bc, bcl, vs, F, diag)
+        if k % substeps == 0:
+            write_channels(u, diag, speed, phase, out[k // substeps])
+        _modal_force(rows, F, g_static, g)
+        for i in range(nm):
+            g1 = g[i] - g_prev[i] if has_prev else 0.0
+            q = eta[i]
+            v = eta_dot[i]
+            eta0[i] = q
+            eta_dot0[i] = v
+            eta[i] = E[i, 0] * q + E[i, 1] * v + G[i, 0] * g[i] + G[i, 1] * g1
+            eta_dot[i] = E[i, 2] * q + E[i, 3] * v + G[i, 2] * g[i] + G[i, 3] * g1
+            g_prev[i] = g[i]
+        has_prev = True
+        new_phase = phase + omega_m * step
+        if new_phase >= TWO_PI:
+            # Poincare strobe inside the step: cubic Hermite on (eta, eta') in the step fraction theta.
+            theta = (TWO_PI - phase) / (new_phase - phase)
+            th2 = theta * theta
+            th3 = th2 * theta
+            h00 = 2 * th3 - 3 * th2 + 1
+            h10 = th3 - 2 * th2 + theta
+            h01 = -2 * th3 + 3 * th2
+            h11 = th3 - th2
+            d00 = (6 * th2 - 6 * theta) / step
+            d10 = 3 * th2 - 4 * theta + 1
+            d01 = (-6 * th2 + 6 * theta) / step
+            d11 = 3 * th2 - 2 * theta
+            for i in range(nm):
+                ei[i] = h00 * eta0[i] + h10 * step * eta_dot0[i] + h01 * eta[i] + h11 * step * eta_dot[i]
+                edi[i] = d00 * eta0[i] + d10 * eta_dot0[i] + d01 * eta[i] + d11 * eta_dot[i]
+            _physical(rows, ei, edi, u, w)
+            nonlinear_forces(u, w, 0.0, omega_m, mp, v0, table, bk, bc, bcl, vs, F, diag)
+            if n_strobe < capacity:
+                strobe_out[n_strobe, 0] = t + theta * step
+                write_channels(u, diag, speed, 0.0, strobe_out[n_strobe, 1:])
+                n_strobe += 1
+            else:
+                clock[3] = n_strobe
+                return STATUS_STROBE_OVERFLOW, -1, t
+            new_phase -= TWO_PI
+        phase = new_phase
+    t = t_start + n_steps * step
+    clock[0] = t
+    clock[1] = phase
+    clock[2] = 1.0
+    clock[3] = n_strobe
+    return STATUS_OK, -1, t

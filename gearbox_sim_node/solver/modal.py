@@ -1,0 +1,69 @@
+"""Modal reduction of the linear part and the exact step propagators of the retained modes.
+
+The linear part M q'' + C q' + K q (C Rayleigh, hence diagonal in the undamped modes) is reduced to the
+flexible modes below a cutoff frequency; the free rolling mode of the gear pair is dropped because no force
+reaches it (P0 is balanced and the mesh and bearing forces are orthogonal to it, see the tests). Each retained
+mode obeys  eta'' + 2 zeta w eta' + w^2 eta = g(t),  g = Phi^T (P0 + R).  Over a step h the modal force is taken
+as the straight line g(s) = g_k + (g_k - g_{k-1}) s / h (exponential Adams-Bashforth 2: one force evaluation per
+step), and the oscillator is propagated exactly through the matrix exponential of the augmented system, so the
+retained modes impose no stability limit on h.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+
+@dataclass
+class ModalBasis:
+    frequencies_hz: np.ndarray  # (nm,) undamped natural frequencies of the retained modes
+    damping_ratios: np.ndarray  # (nm,)
+    shapes: np.ndarray  # (n_dof, nm) mass-normalised
+    nonlinear_rows: np.ndarray  # (24, nm) rows of ``shapes`` at the nonlinear DOFs, C-contiguous
+    static_modal_force: np.ndarray  # (nm,) Phi^T P0
+    cutoff_hz: float
+
+    @property
+    def n_modes(self) -> int:
+        return self.frequencies_hz.shape[0]
+
+    @classmethod
+    def from_model(cls, model, cutoff_hz: float) -> "ModalBasis":
+        f_all = model.natural_frequencies()
+        shapes_all = model.mode_shapes()
+        keep = f_all <= cutoff_hz
+        if not keep.any():
+            raise ValueError(f"solver.modal_cutoff_hz = {cutoff_hz:g} Hz keeps no mode; the lowest flexible mode "
+                             f"is at {f_all[0]:.1f} Hz")
+        f = f_all[keep]
+        shapes = np.ascontiguousarray(shapes_all[:, keep])
+        w = 2 * math.pi * f
+        zeta = model.rayleigh_alpha / (2 * w) + model.rayleigh_beta * w / 2
+        rows = np.ascontiguousarray(shapes[model.nonlinear_dofs, :])
+        return cls(f, zeta, shapes, rows, shapes.T @ model.P0, cutoff_hz)
+
+    def propagators(self, step: float) -> tuple[np.ndarray, np.ndarray]:
+        """(E, G), each (nm, 4): [eta, eta'](h) = E [eta, eta'](0) + G [g0, g1] with g(s) = g0 + g1 s/h,
+        rows packed as (E00, E01, E10, E11)."""
+        nm = self.n_modes
+        E = np.empty((nm, 4))
+        G = np.empty((nm, 4))
+        for i in range(nm):
+            w = 2 * math.pi * self.frequencies_hz[i]
+            z = self.damping_ratios[i]
+            a = np.array([[0.0, 1.0, 0.0, 0.0],
+                          [-w * w, -2 * z * w, 1.0, 0.0],
+                          [0.0, 0.0, 0.0, 1.0 / step],
+                          [0.0, 0.0, 0.0, 0.0]])
+            x = scipy.linalg.expm(a * step)
+            E[i] = x[0, 0], x[0, 1], x[1, 0], x[1, 1]
+            G[i] = x[0, 2], x[0, 3], x[1, 2], x[1, 3]
+        return E, G
+
+    def project(self, model, q: np.ndarray) -> np.ndarray:
+        """Modal coordinates of a physical vector: Phi^T M q."""
+        return self.shapes.T @ (model.M @ q)

@@ -1,0 +1,170 @@
+"""Chunked simulation: the object a node, a sweep or a script drives, one chunk at a time.
+
+``Simulator`` keeps the modal state between calls; each :meth:`Simulator.run` returns a :class:`Chunk` with the
+output channels of ``signals.CHANNELS`` at the output sample rate and the exact Poincare strobe rows.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import signals as sg
+from ..model.assembly import GearboxModel
+from ..model.config import ConfigError
+from . import kernel
+from .forces import ForceLaw
+from .modal import ModalBasis
+
+
+class SimulationDiverged(RuntimeError):
+    """A numerical blow-up: the state became non-finite or left the sane bound."""
+
+    def __init__(self, time: float, where: str, reason: str):
+        self.time, self.where, self.reason = time, where, reason
+        super().__init__(f"simulation diverged at t = {time:.6f} s: {where} {reason}")
+
+
+@dataclass
+class Chunk:
+    time: np.ndarray  # (n,) s, sample times
+    data: np.ndarray  # (n, N_CHANNELS), columns in signals.CHANNELS order
+    strobe_time: np.ndarray  # (m,) s, instants of mesh phase = 2 pi k
+    strobe_data: np.ndarray  # (m, N_CHANNELS)
+
+    def channel(self, name: str) -> np.ndarray:
+        return self.data[:, sg.CHANNEL_INDEX[name]]
+
+    def strobe(self, name: str) -> np.ndarray:
+        return self.strobe_data[:, sg.CHANNEL_INDEX[name]]
+
+    @staticmethod
+    def concatenate(chunks: list["Chunk"]) -> "Chunk":
+        return Chunk(np.concatenate([c.time for c in chunks]), np.concatenate([c.data for c in chunks]),
+                     np.concatenate([c.strobe_time for c in chunks]), np.concatenate([c.strobe_data for c in chunks]))
+
+
+class Simulator:
+    """Fast FE simulation of a :class:`GearboxModel` (or a config dict) by modal reduction."""
+
+    def __init__(self, model: GearboxModel | dict, speed_rpm: float | None = None, cutoff_hz: float | None = None,
+                 sample_rate_hz: float | None = None, substeps: int | None = None):
+        self.model = model if isinstance(model, GearboxModel) else GearboxModel(model)
+        solver = self.model.config["solver"]
+        self.sample_rate_hz = float(sample_rate_hz or solver["sample_rate_hz"])
+        self.substeps = int(substeps or solver["substeps"])
+        self.cutoff_hz = float(cutoff_hz or solver["modal_cutoff_hz"])
+        self.max_speed_rpm = self.model.config["load"]["max_speed_rpm"]
+        self.max_displacement = solver["max_displacement"]
+        # Rotations are bounded by the same arc length at the base circle.
+        radius = np.ones(24)
+        radius[3:6], radius[9:12] = self.model.mesh.rb1, self.model.mesh.rb2
+        self.bound = self.max_displacement / radius
+        self.basis = ModalBasis.from_model(self.model, self.cutoff_hz)
+        self.sample_period = 1.0 / self.sample_rate_hz
+        self.step = self.sample_period / self.substeps
+        self.E, self.G = self.basis.propagators(self.step)
+        self.law = ForceLaw(self.model)
+        self.pinion_teeth = self.model.geometry.pinion_teeth
+        self._speed = self._check_speed(speed_rpm if speed_rpm is not None else self.model.config["load"]["speed_rpm"])
+        self.reset()
+
+    # -- state ------------------------------------------------------------------------------------------------
+    def reset(self, initial: str = "static") -> None:
+        """Back to t = 0 from the static equilibrium ('static') or from rest at zero deflection ('zero')."""
+        nm = self.basis.n_modes
+        self.eta = np.zeros(nm)
+        self.eta_dot = np.zeros(nm)
+        self.g_prev = np.zeros(nm)
+        self.clock = np.zeros(4)
+        if initial == "static":
+            self.eta[:] = self.basis.project(self.model, self.model.static_equilibrium())
+        elif initial != "zero":
+            raise ValueError(f"initial: got {initial!r}; accepted: 'static' or 'zero'")
+        self.samples_done = 0
+
+    @property
+    def time(self) -> float:
+        return self.samples_done * self.sample_period
+
+    @property
+    def speed_rpm(self) -> float:
+        return self._speed
+
+    @speed_rpm.setter
+    def speed_rpm(self, value: float) -> None:
+        self._speed = self._check_speed(value)
+
+    def _check_speed(self, value) -> float:
+        value = float(value)
+        if not (math.isfinite(value) and 0.0 <= value <= self.max_speed_rpm):
+            raise ConfigError(f"speed_rpm: got {value!r}; accepted: [0, {self.max_speed_rpm:g}] r/min")
+        return value
+
+    def get_state(self) -> dict:
+        return {"eta": self.eta.copy(), "eta_dot": self.eta_dot.copy(), "g_prev": self.g_prev.copy(),
+                "clock": self.clock.copy(), "samples_done": self.samples_done, "speed_rpm": self._speed}
+
+    def set_state(self, state: dict) -> None:
+        self.eta[:], self.eta_dot[:], self.g_prev[:] = state["eta"], state["eta_dot"], state["g_prev"]
+        self.clock[:] = state["clock"]
+        self.samples_done = state["samples_done"]
+        self._speed = state["speed_rpm"]
+
+    def physical_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """(q, q') of all DOFs (m, rad; m/s, rad/s) reconstructed from the retained modes."""
+        return self.basis.shapes @ self.eta, self.basis.shapes @ self.eta_dot
+
+    # -- running ----------------------------------------------------------------------------------------------
+    def run(self, n_samples: int, speed_end_rpm: float | None = None) -> Chunk:
+        """Advance ``n_samples`` output samples; the speed ramps linearly to ``speed_end_rpm`` if given."""
+        n_samples = int(n_samples)
+        if n_samples < 1:
+            raise ValueError(f"n_samples: got {n_samples}; accepted: >= 1")
+        start = self._speed
+        end = start if speed_end_rpm is None else self._check_speed(speed_end_rpm)
+        duration = n_samples * self.sample_period
+        capacity = int(math.ceil(duration * self.pinion_teeth * max(start, end) / 60.0)) + 2
+        out = np.empty((n_samples, sg.N_CHANNELS))
+        strobes = np.empty((capacity, 1 + sg.N_CHANNELS))
+        t0 = self.time
+        self.clock[0] = t0
+        law = self.law
+        status, where, t_fail = kernel.run_chunk(
+            n_samples, self.substeps, self.step, float(self.pinion_teeth), start, end,
+            self.basis.nonlinear_rows, self.eta, self.eta_dot, self.g_prev, self.clock, self.E, self.G,
+            self.basis.static_modal_force, law.mp, law.v0, law.table, law.bk, law.bc, law.bcl, self.bound,
+            out, strobes)
+        if status != kernel.STATUS_OK:
+            raise self._diverged(status, where, t_fail)
+        self._speed = end
+        self.samples_done += n_samples
+        m = int(self.clock[3])
+        time = t0 + self.sample_period * np.arange(n_samples)
+        return Chunk(time, out, strobes[:m, 0].copy(), strobes[:m, 1:].copy())
+
+    def run_for(self, duration_s: float, speed_end_rpm: float | None = None) -> Chunk:
+        return self.run(max(1, int(round(duration_s * self.sample_rate_hz))), speed_end_rpm)
+
+    def run_mesh_periods(self, n_periods: float) -> Chunk:
+        """Run ``n_periods`` mesh periods at the current (constant) speed."""
+        if self._speed <= 0:
+            raise ValueError("run_mesh_periods needs a positive speed")
+        f_mesh = self.model.geometry.mesh_frequency_hz(self._speed)
+        return self.run_for(n_periods / f_mesh)
+
+    def _diverged(self, status: int, where: int, t: float) -> SimulationDiverged:
+        if status == kernel.STATUS_STROBE_OVERFLOW:
+            return SimulationDiverged(t, "strobe buffer", "overflowed (internal error)")
+        label = self.model.labels[self.model.nonlinear_dofs[where]] if where >= 0 else "state"
+        reason = ("became non-finite" if status == kernel.STATUS_NONFINITE
+                  else f"exceeded the bound set by solver.max_displacement = {self.max_displacement:g} m")
+        return SimulationDiverged(t, label, reason)
+
+    # -- description --------------------------------------------------------------------------------------------
+    def summary(self) -> dict:
+        return {"retained_modes": self.basis.n_modes, "modal_cutoff_hz": self.cutoff_hz,
+                "highest_retained_mode_hz": float(self.basis.frequencies_hz[-1]),
+                "step_s": self.step, "sample_rate_hz": self.sample_rate_hz, "substeps": self.substeps}
