@@ -180,6 +180,29 @@ def test_separation_is_reported_in_contact_state():
     np.testing.assert_allclose(out["mesh_force"][sep], sim.params.mesh_damping * out["dte_rate"][sep], rtol=1e-12)
 
 
+def test_free_vibro_impact_period_through_the_backlash():
+    # Undamped, unforced, alpha = 0: flight across the gap at constant speed v0
+    # (2b each way) plus two contact half-cycles of pi/omega_n each, so the
+    # period is exactly 4 b / v0 + 2 pi / omega_n, and |x_dot| = v0 in flight.
+    p = dim_params(0.0, b=B)
+    v0 = 0.3 * B * WN  # flight takes ~ 2b/v0 = 6.7 tau
+    spt = 200
+    sim = LumpedSimulator(p, TN / spt, substeps=2)
+    sim.state = [0.0, v0]
+    out = sim.run_chunk(n_for(600.0, spt), 0.0)  # zero mesh speed: no strobes
+    assert out["strobe_time"].size == 0
+    x, t = out["dte"], out["time"]
+    i = np.nonzero((x[:-1] < 0.0) & (x[1:] >= 0.0))[0]  # upward zero crossings, in flight
+    tz = t[i] - x[i] * (t[i + 1] - t[i]) / (x[i + 1] - x[i])  # exact: x is linear in flight
+    period = np.diff(tz)
+    expect = 4 * B / v0 + 2 * math.pi / WN
+    assert len(period) > 20
+    np.testing.assert_allclose(period, expect, rtol=1e-6)  # measured ~2e-8
+    flight = out["contact_state"] == 0
+    np.testing.assert_allclose(np.abs(out["dte_rate"][flight]), v0, rtol=1e-6)
+    assert np.all(out["mesh_force"][flight] == 0.0)
+
+
 # --------------------------------------------------------------------------
 # 3. principal parametric resonance threshold (no backlash)
 # --------------------------------------------------------------------------
@@ -250,9 +273,12 @@ def test_strobe_period_one_converges_and_matches_closed_form():
 def test_strobe_period_one_with_parametric_stiffness_and_substeps():
     sim = LumpedSimulator(dim_params(0.05, alpha=0.2, F_m=0.5, F_a=0.05), TN / 31.7, substeps=3)
     out = sim.run_chunk(n_for(800.0, 31.7), hz(0.7))
-    s = out["strobe_state"][-5:] / B
-    assert np.ptp(s[:, 0]) < 1e-9 * np.abs(s[:, 0]).max()
-    assert np.ptp(s[:, 1]) < 1e-9 * np.abs(s[:, 1]).max()
+    s = out["strobe_state"][-14:] / B
+    # converged to one point up to the O(h^4) Hermite interpolation error, which
+    # repeats with the strobe's position inside the step (~4e-9 relative here;
+    # it drops 256x with 4x more substeps)
+    assert np.ptp(s[:, 0]) < 1e-7 * np.abs(s[:, 0]).max()
+    assert np.ptp(s[:, 1]) < 1e-7 * np.abs(s[:, 1]).max()
 
 
 def test_strobe_times_are_mesh_period_multiples_at_constant_speed():
@@ -290,6 +316,34 @@ def test_strobe_with_speed_ramp_and_initial_phase():
     assert np.max(np.abs(phase(ts) / (2 * math.pi * k) - 1.0)) < 1e-9
     np.testing.assert_allclose(out["mesh_frequency_hz"][-1], f1, rtol=1e-12)
     assert sim.mesh_phase_unwrapped == pytest.approx(phase(T), rel=1e-12)
+
+
+def test_fast_speed_ramp_matches_independent_ode_solution():
+    # In contact the model is the linear ODE m x'' + c x' + k(theta) (x - b) = F - m e''(t)
+    # with theta(t) = 2 pi (f0 t + (f1 - f0) t^2 / (2 T)) and e = e_m sin(theta + phi).
+    # The ramp is fast enough that the theta'' term of e'' matters (~15 % at the start).
+    p = dim_params(0.05, alpha=0.1, F_m=1.5, F_a=0.05, phase=0.7)
+    spt, n = 100, n_for(100.0, 100)
+    f0, f1 = hz(0.3), hz(1.7)
+    sim = LumpedSimulator(p, TN / spt, substeps=2)
+    x_eq = sim.state[0]
+    out = sim.run_chunk(n, f0, f1)
+    assert np.all(out["contact_state"] == 1)
+    T = n * sim.time_step
+    w0, wd = 2 * math.pi * f0, 2 * math.pi * (f1 - f0) / T
+
+    def rhs(t, y):
+        th = w0 * t + 0.5 * wd * t * t
+        w = w0 + wd * t
+        e_dd = p.te_amplitude * (wd * math.cos(th + p.te_phase) - w * w * math.sin(th + p.te_phase))
+        k = p.mesh_stiffness_mean + p.mesh_stiffness_amplitude * math.cos(th)
+        a = (p.static_force - p.mesh_damping * y[1] - k * (y[0] - B)) / M - e_dd
+        return [y[1], a]
+
+    ref = solve_ivp(rhs, (0.0, T), [x_eq, 0.0], t_eval=out["time"], rtol=1e-11, atol=1e-10 * B, method="DOP853")
+    scale = np.ptp(ref.y[0])
+    assert np.max(np.abs(out["dte"] - ref.y[0])) < 1e-5 * scale
+    assert np.max(np.abs(out["dte_rate"] - ref.y[1])) < 1e-5 * np.ptp(ref.y[1])
 
 
 # --------------------------------------------------------------------------

@@ -1,15 +1,20 @@
-"""The nonlinear force law at the 24 nonlinear DOFs, and the output channels computed from them.
+"""The nonlinear force law, written on a few physical projections of the state, and the output channels.
 
-Nonlinear DOF layout (``GearboxModel.nonlinear_dofs``): 0-11 the mesh element DOFs of Eq. 3, 12-23 x, y, z of
-the four bearings. The linear part (shafts, linear bearings, mean mesh stiffness along the nominal direction,
-Rayleigh damping) is integrated exactly by the caller; this module returns the remainder
+The mesh direction of Eq. 3 is linear in cos(phi) and sin(phi): V(phi) = cos(phi) A + sin(phi) B + C with
+fixed 12-vectors A, B, C. So the force law needs only these projections of the displacement q:
 
-    R = F_true(u, w, t) - ( -K_lin_nl u )
+    y = [A.q12, B.q12, C.q12, x2 - x1, y2 - y1, x, y, z of bearing 1..4]        (17 rows, ``N_PROJ``)
 
-i.e. the true mesh and bearing forces (with their dampers) plus the linear springs that the linear part
-already applied, so that M q'' + C q' + K q = P0 + R reproduces Eq. 22 exactly.
+and returns generalised forces Q on the same rows; by virtual work the nodal forces are P^T Q and the modal
+forces Phi^T P^T Q, where P (17 x n_dof) is :func:`projection_matrix`. The fast kernel holds R = P Phi (17 x
+retained modes); the scipy reference applies P to the full state. Both call the one :func:`nonlinear_forces`.
 
-All functions are numba-compiled and shared by the fast kernel, the scipy reference and the tests.
+The linear part (shafts, linear bearings, mean mesh stiffness along the nominal direction V0, Rayleigh damping)
+is integrated by the caller, so Q is the remainder
+
+    Q = Q_true(y, y', t) + (the linear springs the linear part already applied),
+
+i.e. M q'' + C q' + K q = P0 + P^T Q reproduces Eq. 22 exactly.
 """
 
 from __future__ import annotations
@@ -20,30 +25,66 @@ import numpy as np
 from numba import njit
 
 from .. import signals as sg
-from ..model.mesh import backlash_change, dead_zone, fill_mesh_direction, operating_geometry
+from ..model.mesh import dead_zone, fill_mesh_direction
 
+# Rows of the projection y (and of the generalised force Q).
+Y_A, Y_B, Y_C, Y_DX, Y_DY, Y_BEARING = 0, 1, 2, 3, 4, 5
+N_PROJ = 17
 # Layout of the float parameter vector ``mp`` (built by :func:`pack_mesh_parameters`).
-P_RB1, P_RB2, P_COS_BB, P_SIN_BB, P_L0, P_PHI0, P_ALPHA0, P_DRIVE, P_K_MEAN, P_K_AMP, P_C_MESH, P_B0, \
-    P_TE_AMP, P_TE_PHASE, P_CASE = range(15)
-N_MESH_PARAMS = 15
+(P_RB_SUM, P_L0_COS, P_L0_SIN, P_ALPHA0, P_INV_ALPHA0, P_DRIVE, P_COS_PHI0, P_SIN_PHI0, P_K_MEAN, P_K_AMP,
+ P_C_MESH, P_B0, P_TE_AMP, P_TE_PHASE, P_CASE, P_COS_BB, P_SIN_BB) = range(17)
+N_MESH_PARAMS = 17
 # Layout of the diagnostics vector ``diag`` written by :func:`nonlinear_forces`.
-D_DELTA, D_DELTA_RATE, D_FORCE, D_STIFFNESS, D_BACKLASH, D_CENTRE, D_STATE, D_FX, D_FY, D_FZ, D_PHI = range(11)
-N_DIAG = 11
-N_NL = 24
+D_DELTA, D_DELTA_RATE, D_FORCE, D_STIFFNESS, D_BACKLASH, D_CENTRE, D_STATE, D_FX, D_FY, D_FZ = range(10)
+N_DIAG = 10
 CASE_TOOTH_ONLY, CASE_UNCOUPLED, CASE_COUPLED = 0, 1, 2
+
+
+def mesh_direction_parts(model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(A, B, C) with V(phi) = cos(phi) A + sin(phi) B + C, taken from the one definition of Eq. 3."""
+    mesh = model.mesh
+    v0, v90, v180 = (model.mesh_direction_at(p) for p in (0.0, 0.5 * math.pi, math.pi))
+    c = 0.5 * (v0 + v180)
+    return v0 - c, v90 - c, c
+
+
+def projection_matrix(model) -> np.ndarray:
+    """P (N_PROJ x n_dof): y = P q."""
+    a, b, c = mesh_direction_parts(model)
+    P = np.zeros((N_PROJ, model.n_dof))
+    g = model.gear_dofs
+    P[Y_A, g], P[Y_B, g], P[Y_C, g] = a, b, c
+    P[Y_DX, g[6]], P[Y_DX, g[0]] = 1.0, -1.0
+    P[Y_DY, g[7]], P[Y_DY, g[1]] = 1.0, -1.0
+    for j, dof in enumerate(model.bearing_dofs):
+        P[Y_BEARING + j, dof] = 1.0
+    return P
+
+
+def torsion_matrix(model) -> np.ndarray:
+    """(2 x n_dof) rows giving the pinion and wheel torsion (output channels only)."""
+    T = np.zeros((2, model.n_dof))
+    T[0, model.gear_dofs[5]] = 1.0
+    T[1, model.gear_dofs[11]] = 1.0
+    return T
 
 
 def pack_mesh_parameters(model) -> np.ndarray:
     """Float parameter vector of the force law for a :class:`~gearbox_sim_node.model.assembly.GearboxModel`."""
     mesh = model.mesh
     mp = np.zeros(N_MESH_PARAMS)
-    mp[P_RB1], mp[P_RB2] = mesh.rb1, mesh.rb2
-    mp[P_COS_BB], mp[P_SIN_BB] = math.cos(mesh.base_helix_angle), math.sin(mesh.base_helix_angle)
-    mp[P_L0], mp[P_PHI0], mp[P_ALPHA0] = mesh.centre_distance, mesh.position_angle, mesh.pressure_angle
+    mp[P_RB_SUM] = mesh.rb1 + mesh.rb2
+    mp[P_L0_COS] = mesh.centre_distance * math.cos(mesh.position_angle)
+    mp[P_L0_SIN] = mesh.centre_distance * math.sin(mesh.position_angle)
+    mp[P_ALPHA0] = mesh.pressure_angle
+    mp[P_INV_ALPHA0] = math.tan(mesh.pressure_angle) - mesh.pressure_angle
     mp[P_DRIVE] = mesh.drive_sign
+    phi0 = mesh.nominal_line_of_action_angle
+    mp[P_COS_PHI0], mp[P_SIN_PHI0] = math.cos(phi0), math.sin(phi0)
     mp[P_K_MEAN], mp[P_K_AMP], mp[P_C_MESH] = mesh.stiffness_mean, mesh.stiffness_amplitude, mesh.damping
     mp[P_B0], mp[P_TE_AMP], mp[P_TE_PHASE] = mesh.half_backlash, mesh.te_amplitude, mesh.te_phase
     mp[P_CASE] = model.case_code
+    mp[P_COS_BB], mp[P_SIN_BB] = math.cos(mesh.base_helix_angle), math.sin(mesh.base_helix_angle)
     return mp
 
 
@@ -75,36 +116,41 @@ def tvms_shape(table, phase):
 
 
 @njit(cache=True)
-def nonlinear_forces(u, w, mesh_phase, mesh_omega, mp, v0, table, bk, bc, bcl, v_scratch, out, diag):
-    """Remainder forces ``out`` (24) at the nonlinear DOFs for displacements ``u`` and velocities ``w`` (24).
+def nonlinear_forces(y, yd, mesh_phase, mesh_omega, mp, table, bk, bc, bcl, Q, diag):
+    """Remainder generalised forces ``Q`` (N_PROJ) for projections ``y`` and their rates ``yd``.
 
-    mesh_phase: rad (2 pi per tooth pass); mesh_omega: rad/s. ``diag`` receives the mesh diagnostics."""
-    case = int(mp[P_CASE])
-    rb1 = mp[P_RB1]
-    rb2 = mp[P_RB2]
+    mesh_phase: rad (2 pi per tooth pass); mesh_omega: rad/s. ``diag`` receives the mesh diagnostics.
+    Rows Y_DX and Y_DY of ``yd`` are not read."""
     drive = mp[P_DRIVE]
     b0 = mp[P_B0]
-    # Eq. 2: centre distance and line-of-action angle from the gear centres' motion.
-    centre, alpha, phi = operating_geometry(u[6] - u[0], u[7] - u[1], mp[P_L0], mp[P_PHI0], rb1 + rb2, drive)
-    if case == CASE_COUPLED:
-        half_backlash = b0 + 0.5 * backlash_change(rb1, rb2, centre, mp[P_ALPHA0])  # Eq. 10-11: b(t)/2
+    # Eq. 2: centre distance; Eq. 2, 6 and 10-11 in the coupled case: line of action and backlash follow it.
+    cx = mp[P_L0_COS] + y[Y_DX]
+    cy = mp[P_L0_SIN] + y[Y_DY]
+    centre = math.sqrt(cx * cx + cy * cy)
+    if int(mp[P_CASE]) == CASE_COUPLED:
+        ca = mp[P_RB_SUM] / centre  # cos(alpha(t))
+        if ca > 1.0:
+            ca = 1.0
+        sa = math.sqrt(1.0 - ca * ca)
+        alpha = math.acos(ca)
+        half_backlash = b0 + (mp[P_RB_SUM] * (sa / ca - alpha - mp[P_INV_ALPHA0]))  # b(t)/2, Eq. 10-11
+        if half_backlash < 0.0:
+            half_backlash = 0.0
+        cpsi = cx / centre
+        spsi = cy / centre
+        # phi = alpha - drive * psi
+        cphi = ca * cpsi + drive * sa * spsi
+        sphi = sa * cpsi - drive * ca * spsi
     else:
-        phi = mp[P_ALPHA0] - drive * mp[P_PHI0]
         half_backlash = b0
-    if half_backlash < 0.0:
-        half_backlash = 0.0
-    fill_mesh_direction(phi, drive, mp[P_COS_BB], mp[P_SIN_BB], rb1, rb2, v_scratch)
+        cphi = mp[P_COS_PHI0]
+        sphi = mp[P_SIN_PHI0]
     # Eq. 4-5: deflection along the line of action, less the transmission error.
     te_arg = mesh_phase + mp[P_TE_PHASE]
-    delta = -mp[P_TE_AMP] * math.sin(te_arg)
-    delta_rate = -mp[P_TE_AMP] * mesh_omega * math.cos(te_arg)
-    lin = 0.0
-    for j in range(12):
-        delta += v_scratch[j] * u[j]
-        delta_rate += v_scratch[j] * w[j]
-        lin += v0[j] * u[j]
+    delta = cphi * y[Y_A] + sphi * y[Y_B] + y[Y_C] - mp[P_TE_AMP] * math.sin(te_arg)
+    delta_rate = cphi * yd[Y_A] + sphi * yd[Y_B] + yd[Y_C] - mp[P_TE_AMP] * mesh_omega * math.cos(te_arg)
     k_m = mp[P_K_MEAN] + mp[P_K_AMP] * tvms_shape(table, mesh_phase)
-    # Eq. 7, 12, 14-15: dead zone, contact-only damping, separation.
+    # Eq. 7, 12, 14-15: dead zone, separation; damping acts while the teeth are in contact.
     f = dead_zone(delta, half_backlash)
     if f > 0.0:
         state = 1.0
@@ -115,17 +161,20 @@ def nonlinear_forces(u, w, mesh_phase, mesh_omega, mp, v0, table, bk, bc, bcl, v
     else:
         state = 0.0
         force = 0.0
-    k_lin = mp[P_K_MEAN] * lin
-    for j in range(12):
-        out[j] = -v_scratch[j] * force + v0[j] * k_lin
+    k_lin = mp[P_K_MEAN] * (mp[P_COS_PHI0] * y[Y_A] + mp[P_SIN_PHI0] * y[Y_B] + y[Y_C])
+    Q[Y_A] = -cphi * force + mp[P_COS_PHI0] * k_lin
+    Q[Y_B] = -sphi * force + mp[P_SIN_PHI0] * k_lin
+    Q[Y_C] = -force + k_lin
+    Q[Y_DX] = 0.0
+    Q[Y_DY] = 0.0
     # Eq. 20-21: bearing clearances (zero in the tooth-only case), damping while in contact.
     for j in range(12):
-        x = u[12 + j]
+        x = y[Y_BEARING + j]
         fx = dead_zone(x, bcl[j])
         if fx != 0.0:
-            out[12 + j] = -bk[j] * fx - bc[j] * w[12 + j] + bk[j] * x
+            Q[Y_BEARING + j] = -bk[j] * fx - bc[j] * yd[Y_BEARING + j] + bk[j] * x
         else:
-            out[12 + j] = bk[j] * x
+            Q[Y_BEARING + j] = bk[j] * x
     diag[D_DELTA] = delta
     diag[D_DELTA_RATE] = delta_rate
     diag[D_FORCE] = force
@@ -133,22 +182,21 @@ def nonlinear_forces(u, w, mesh_phase, mesh_omega, mp, v0, table, bk, bc, bcl, v
     diag[D_BACKLASH] = 2.0 * half_backlash
     diag[D_CENTRE] = centre
     diag[D_STATE] = state
-    # Eq. 9 (with the drive sign): force of the pinion on the wheel is -V2 F_d = +F_d n.
-    diag[D_FX] = -v_scratch[6] * force
-    diag[D_FY] = -v_scratch[7] * force
-    diag[D_FZ] = -v_scratch[8] * force
-    diag[D_PHI] = phi
+    # Eq. 9 with the drive sign: the force of the pinion on the wheel is F_d n.
+    diag[D_FX] = force * mp[P_COS_BB] * sphi
+    diag[D_FY] = force * drive * mp[P_COS_BB] * cphi
+    diag[D_FZ] = force * mp[P_SIN_BB]
 
 
 @njit(cache=True)
-def write_channels(u, diag, speed_rpm, mesh_phase, row):
-    """Fill one output row (``signals.CHANNELS`` order) from the nonlinear DOFs and the mesh diagnostics."""
-    row[sg.COL_PINION_TORSION] = u[5]
-    row[sg.COL_WHEEL_TORSION] = u[11]
+def write_channels(y, torsion, diag, speed_rpm, mesh_phase, row):
+    """Fill one output row (``signals.CHANNELS`` order)."""
+    row[sg.COL_PINION_TORSION] = torsion[0]
+    row[sg.COL_WHEEL_TORSION] = torsion[1]
     row[sg.COL_DTE] = diag[D_DELTA]
     row[sg.COL_DTE_RATE] = diag[D_DELTA_RATE]
     for j in range(12):
-        row[sg.COL_BEARING0 + j] = u[12 + j]
+        row[sg.COL_BEARING0 + j] = y[Y_BEARING + j]
     row[sg.COL_MESH_FORCE] = diag[D_FORCE]
     row[sg.COL_MESH_FORCE + 1] = diag[D_FX]
     row[sg.COL_MESH_FORCE + 2] = diag[D_FY]
@@ -166,14 +214,19 @@ class ForceLaw:
 
     def __init__(self, model):
         self.mp = pack_mesh_parameters(model)
-        self.v0 = model.mesh.nominal_direction.copy()
         self.table = np.ascontiguousarray(model.mesh.tvms_table, dtype=np.float64)
         self.bk, self.bc, self.bcl = pack_bearing_parameters(model)
-        self.scratch = np.empty(12)
+        self.P = projection_matrix(model)
+        self.T = torsion_matrix(model)
         self.diag = np.empty(N_DIAG)
 
-    def __call__(self, u, w, mesh_phase, mesh_omega, out=None):
-        out = np.empty(N_NL) if out is None else out
-        nonlinear_forces(u, w, mesh_phase, mesh_omega, self.mp, self.v0, self.table, self.bk, self.bc, self.bcl,
-                         self.scratch, out, self.diag)
-        return out
+    def generalised(self, y, yd, mesh_phase, mesh_omega):
+        """Q for projections y, y' (and fills ``self.diag``)."""
+        Q = np.empty(N_PROJ)
+        nonlinear_forces(y, yd, mesh_phase, mesh_omega, self.mp, self.table, self.bk, self.bc, self.bcl, Q,
+                         self.diag)
+        return Q
+
+    def nodal(self, q, qd, mesh_phase, mesh_omega):
+        """Remainder force on every DOF, P^T Q, for the full state (q, q')."""
+        return self.P.T @ self.generalised(self.P @ q, self.P @ qd, mesh_phase, mesh_omega)

@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 
 from .. import signals as sg
-from .forces import N_DIAG, N_NL, nonlinear_forces, write_channels
+from .forces import N_DIAG, nonlinear_forces, write_channels
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
@@ -25,57 +25,69 @@ TWO_PI = 2.0 * math.pi
 
 
 @njit(cache=True, fastmath=True)
-def _physical(rows, eta, eta_dot, u, w):
-    n_nl, nm = rows.shape
-    for r in range(n_nl):
+def _project(rows, eta, eta_dot, y, yd):
+    """y = R eta and y' = R eta' over the contiguous rows of R."""
+    for r in range(rows.shape[0]):
         su = 0.0
         sw = 0.0
-        for i in range(nm):
+        for i in range(rows.shape[1]):
             su += rows[r, i] * eta[i]
             sw += rows[r, i] * eta_dot[i]
-        u[r] = su
-        w[r] = sw
+        y[r] = su
+        yd[r] = sw
 
 
 @njit(cache=True, fastmath=True)
-def _modal_force(rows, F, g_static, g):
-    """g = g_static + rows^T F, looping along the contiguous rows."""
+def _modal_force(rows, Q, g_static, g):
+    """g = g_static + R^T Q, looping along the contiguous rows."""
     nm = g.shape[0]
     for i in range(nm):
         g[i] = g_static[i]
     for r in range(rows.shape[0]):
-        fr = F[r]
-        for i in range(nm):
-            g[i] += rows[r, i] * fr
+        qr = Q[r]
+        if qr != 0.0:
+            for i in range(nm):
+                g[i] += rows[r, i] * qr
 
 
 @njit(cache=True)
-def _check(u, w, bound):
-    """Index of the first nonlinear DOF that is non-finite or beyond its ``bound[r]`` (-1: all fine); status."""
-    for r in range(u.shape[0]):
-        if not (math.isfinite(u[r]) and math.isfinite(w[r])):
+def _check(y, yd, bound):
+    """Index of the first projection that is non-finite or beyond its ``bound[r]`` (-1: all fine); status."""
+    for r in range(y.shape[0]):
+        if not (math.isfinite(y[r]) and math.isfinite(yd[r])):
             return r, STATUS_NONFINITE
-        if abs(u[r]) > bound[r]:
+        if abs(y[r]) > bound[r]:
             return r, STATUS_BOUND
     return -1, STATUS_OK
 
 
 @njit(cache=True)
+def _torsion(trows, eta, out):
+    for r in range(2):
+        s = 0.0
+        for i in range(eta.shape[0]):
+            s += trows[r, i] * eta[i]
+        out[r] = s
+
+
+@njit(cache=True)
 def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_end_rpm,
-              rows, eta, eta_dot, g_prev, clock, E, G, g_static,
-              mp, v0, table, bk, bc, bcl, bound,
+              rows, trows, eta, eta_dot, g_prev, clock, E, G, g_static,
+              mp, table, bk, bc, bcl, bound,
               out, strobe_out):
     """Advance the modal state in place.
 
+    rows: R = P Phi (N_PROJ x modes); trows: torsion rows (2 x modes).
     clock: float64[4] = [time (s), mesh phase in [0, 2 pi) (rad), has_previous_force (0/1), strobe count].
     out: (n_samples, N_CHANNELS); strobe_out: (capacity, 1 + N_CHANNELS) rows of [time, channels...].
-    Returns (status, nonlinear DOF index or -1, time of failure)."""
+    Returns (status, projection row or -1, time of failure)."""
     nm = eta.shape[0]
-    u = np.empty(N_NL)
-    w = np.empty(N_NL)
-    F = np.empty(N_NL)
+    n_proj = rows.shape[0]
+    y = np.empty(n_proj)
+    yd = np.empty(n_proj)
+    Q = np.empty(n_proj)
     diag = np.empty(N_DIAG)
-    vs = np.empty(12)
+    tors = np.empty(2)
     g = np.empty(nm)
     eta0 = np.empty(nm)
     eta_dot0 = np.empty(nm)
@@ -92,17 +104,18 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
         t = t_start + k * step
         speed = speed_start_rpm + (speed_end_rpm - speed_start_rpm) * (k + 0.5) / n_steps
         omega_m = TWO_PI * pinion_teeth * speed / 60.0
-        _physical(rows, eta, eta_dot, u, w)
-        bad, status = _check(u, w, bound)
-        if bad >= 0:
-            clock[0] = t
-            clock[1] = phase
-            clock[3] = n_strobe
-            return status, bad, t
-        nonlinear_forces(u, w, phase, omega_m, mp, v0, table, bk, bc, bcl, vs, F, diag)
+        _project(rows, eta, eta_dot, y, yd)
+        nonlinear_forces(y, yd, phase, omega_m, mp, table, bk, bc, bcl, Q, diag)
         if k % substeps == 0:
-            write_channels(u, diag, speed, phase, out[k // substeps])
-        _modal_force(rows, F, g_static, g)
+            bad, status = _check(y, yd, bound)
+            if bad >= 0:
+                clock[0] = t
+                clock[1] = phase
+                clock[3] = n_strobe
+                return status, bad, t
+            _torsion(trows, eta, tors)
+            write_channels(y, tors, diag, speed, phase, out[k // substeps])
+        _modal_force(rows, Q, g_static, g)
         for i in range(nm):
             g1 = g[i] - g_prev[i] if has_prev else 0.0
             q = eta[i]
@@ -130,11 +143,12 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
             for i in range(nm):
                 ei[i] = h00 * eta0[i] + h10 * step * eta_dot0[i] + h01 * eta[i] + h11 * step * eta_dot[i]
                 edi[i] = d00 * eta0[i] + d10 * eta_dot0[i] + d01 * eta[i] + d11 * eta_dot[i]
-            _physical(rows, ei, edi, u, w)
-            nonlinear_forces(u, w, 0.0, omega_m, mp, v0, table, bk, bc, bcl, vs, F, diag)
+            _project(rows, ei, edi, y, yd)
+            nonlinear_forces(y, yd, 0.0, omega_m, mp, table, bk, bc, bcl, Q, diag)
             if n_strobe < capacity:
                 strobe_out[n_strobe, 0] = t + theta * step
-                write_channels(u, diag, speed, 0.0, strobe_out[n_strobe, 1:])
+                _torsion(trows, ei, tors)
+                write_channels(y, tors, diag, speed, 0.0, strobe_out[n_strobe, 1:])
                 n_strobe += 1
             else:
                 clock[3] = n_strobe

@@ -23,7 +23,6 @@ class ModalBasis:
     frequencies_hz: np.ndarray  # (nm,) undamped natural frequencies of the retained modes
     damping_ratios: np.ndarray  # (nm,)
     shapes: np.ndarray  # (n_dof, nm) mass-normalised
-    nonlinear_rows: np.ndarray  # (24, nm) rows of ``shapes`` at the nonlinear DOFs, C-contiguous
     static_modal_force: np.ndarray  # (nm,) Phi^T P0
     cutoff_hz: float
 
@@ -43,8 +42,7 @@ class ModalBasis:
         shapes = np.ascontiguousarray(shapes_all[:, keep])
         w = 2 * math.pi * f
         zeta = model.rayleigh_alpha / (2 * w) + model.rayleigh_beta * w / 2
-        rows = np.ascontiguousarray(shapes[model.nonlinear_dofs, :])
-        return cls(f, zeta, shapes, rows, shapes.T @ model.P0, cutoff_hz)
+        return cls(f, zeta, shapes, shapes.T @ model.P0, cutoff_hz)
 
     def propagators(self, step: float) -> tuple[np.ndarray, np.ndarray]:
         """(E, G), each (nm, 4): [eta, eta'](h) = E [eta, eta'](0) + G [g0, g1] with g(s) = g0 + g1 s/h,

@@ -15,7 +15,11 @@ from .. import signals as sg
 from ..model.assembly import GearboxModel
 from ..model.config import ConfigError
 from . import kernel
-from .forces import ForceLaw
+from .forces import N_PROJ, ForceLaw
+
+PROJECTION_LABELS = ("mesh deflection (cos part)", "mesh deflection (sin part)", "mesh deflection (constant part)",
+                     "centre-line offset x", "centre-line offset y",
+                     *(f"bearing {b} {a}" for b in sg.BEARING_NAMES for a in ("x", "y", "z")))
 from .modal import ModalBasis
 
 
@@ -58,15 +62,14 @@ class Simulator:
         self.cutoff_hz = float(cutoff_hz or solver["modal_cutoff_hz"])
         self.max_speed_rpm = self.model.config["load"]["max_speed_rpm"]
         self.max_displacement = solver["max_displacement"]
-        # Rotations are bounded by the same arc length at the base circle.
-        radius = np.ones(24)
-        radius[3:6], radius[9:12] = self.model.mesh.rb1, self.model.mesh.rb2
-        self.bound = self.max_displacement / radius
+        self.bound = np.full(N_PROJ, self.max_displacement)
         self.basis = ModalBasis.from_model(self.model, self.cutoff_hz)
         self.sample_period = 1.0 / self.sample_rate_hz
         self.step = self.sample_period / self.substeps
         self.E, self.G = self.basis.propagators(self.step)
         self.law = ForceLaw(self.model)
+        self.rows = np.ascontiguousarray(self.law.P @ self.basis.shapes)
+        self.torsion_rows = np.ascontiguousarray(self.law.T @ self.basis.shapes)
         self.pinion_teeth = self.model.geometry.pinion_teeth
         self._speed = self._check_speed(speed_rpm if speed_rpm is not None else self.model.config["load"]["speed_rpm"])
         self.reset()
@@ -134,8 +137,8 @@ class Simulator:
         law = self.law
         status, where, t_fail = kernel.run_chunk(
             n_samples, self.substeps, self.step, float(self.pinion_teeth), start, end,
-            self.basis.nonlinear_rows, self.eta, self.eta_dot, self.g_prev, self.clock, self.E, self.G,
-            self.basis.static_modal_force, law.mp, law.v0, law.table, law.bk, law.bc, law.bcl, self.bound,
+            self.rows, self.torsion_rows, self.eta, self.eta_dot, self.g_prev, self.clock, self.E, self.G,
+            self.basis.static_modal_force, law.mp, law.table, law.bk, law.bc, law.bcl, self.bound,
             out, strobes)
         if status != kernel.STATUS_OK:
             raise self._diverged(status, where, t_fail)
@@ -158,7 +161,7 @@ class Simulator:
     def _diverged(self, status: int, where: int, t: float) -> SimulationDiverged:
         if status == kernel.STATUS_STROBE_OVERFLOW:
             return SimulationDiverged(t, "strobe buffer", "overflowed (internal error)")
-        label = self.model.labels[self.model.nonlinear_dofs[where]] if where >= 0 else "state"
+        label = PROJECTION_LABELS[where] if where >= 0 else "state"
         reason = ("became non-finite" if status == kernel.STATUS_NONFINITE
                   else f"exceeded the bound set by solver.max_displacement = {self.max_displacement:g} m")
         return SimulationDiverged(t, label, reason)
