@@ -219,40 +219,55 @@ class GearboxModel:
         return f"{kind} {shares[kind] * 100:.0f}% (shaft1 {s1 * 100:.0f}%, shaft2 {s2 * 100:.0f}%)"
 
     # -- statics --------------------------------------------------------------------------------------------
-    def static_equilibrium(self, max_iterations: int = 100) -> np.ndarray:
-        """Static deflection under the input and load torques, with the mesh and bearing dead zones at the
-        nominal geometry (no transmission error, mean stiffness), by an active-set iteration on the piecewise
-        linear problem. The free rolling mode is held at zero."""
+    def static_equilibrium(self, max_iterations: int = 200, tolerance: float = 1e-7) -> np.ndarray:
+        """Static deflection (m, rad) under the input and load torques, with the mesh and bearing dead zones at
+        the nominal geometry (no transmission error, mean stiffness).
+
+        The dead-zone springs have convex energy k f(x)^2 / 2, so the deflection minimises a convex, piecewise
+        quadratic potential; a Newton iteration with a backtracking line search on that potential finds it even
+        where an active-set iteration would cycle. The free rolling mode is held at zero."""
         v0 = self.mesh.nominal_direction
         g, bdofs = self.gear_dofs, self.bearing_dofs
         kb = np.tile(self.bearing.translational_stiffness, 4)
-        cl = np.tile(self.bearing.translational_clearance, 4)
-        if self.case == "tooth_only":
-            cl = np.zeros_like(cl)
+        cl = np.zeros(12) if self.case == "tooth_only" else np.tile(self.bearing.translational_clearance, 4)
+        k_mesh, b0 = self.mesh.stiffness_mean, self.mesh.half_backlash
         rigid = self.rigid_modes()
-        K_rigid = self.M @ rigid @ rigid.T @ self.M * self.mesh.stiffness_mean
-        K_base = self.K_shaft + self.K_bearing - self._translational_bearing_matrix() + K_rigid
-        mesh_state, bearing_state = 1, np.zeros(12)
+        K_base = (self.K_shaft + self.K_bearing - self._translational_bearing_matrix()
+                  + self.M @ rigid @ rigid.T @ self.M * k_mesh)
+        # A DOF floating in its clearance has no stiffness; a tiny spring keeps the Newton matrix regular.
+        K_reg = K_base + 1e-9 * k_mesh * np.eye(self.n_dof)
+        dead = np.vectorize(lambda x, b: x - b if x > b else (x + b if x < -b else 0.0))
+
+        def energy_and_gradient(q):
+            fm = dead(v0 @ q[g], b0)
+            fb = dead(q[bdofs], cl)
+            energy = 0.5 * q @ K_base @ q + 0.5 * k_mesh * fm ** 2 + 0.5 * np.sum(kb * fb ** 2) - self.P0 @ q
+            grad = K_base @ q - self.P0
+            grad[g] += k_mesh * fm * v0
+            grad[bdofs] += kb * fb
+            return energy, grad, fm, fb
+
         q = np.zeros(self.n_dof)
+        energy, grad, fm, fb = energy_and_gradient(q)
+        scale = np.linalg.norm(self.P0)
         for _ in range(max_iterations):
-            K_t = K_base.copy()
-            rhs = self.P0.copy()
-            if mesh_state != 0:
-                K_t[np.ix_(g, g)] += self.mesh.stiffness_mean * np.outer(v0, v0)
-                rhs[g] += mesh_state * self.mesh.stiffness_mean * self.mesh.half_backlash * v0
-            for j, dof in enumerate(bdofs):
-                if bearing_state[j] != 0:
-                    K_t[dof, dof] += kb[j]
-                    rhs[dof] += bearing_state[j] * kb[j] * cl[j]
-            q = np.linalg.solve(K_t, rhs)
-            delta = v0 @ q[g]
-            new_mesh = 1 if delta > self.mesh.half_backlash else (-1 if delta < -self.mesh.half_backlash else 0)
-            u = q[bdofs]
-            new_bearing = np.where(u > cl, 1.0, np.where(u < -cl, -1.0, 0.0))
-            if new_mesh == mesh_state and np.array_equal(new_bearing, bearing_state):
+            H = K_reg.copy()
+            if fm != 0.0:
+                H[np.ix_(g, g)] += k_mesh * np.outer(v0, v0)
+            H[bdofs, bdofs] += np.where(fb != 0.0, kb, 0.0)
+            step = -np.linalg.solve(H, grad)
+            t = 1.0
+            while True:
+                trial = energy_and_gradient(q + t * step)
+                if trial[0] <= energy + 1e-4 * t * (grad @ step) or t < 1e-12:
+                    break
+                t *= 0.5
+            q = q + t * step
+            energy, grad, fm, fb = trial
+            if np.linalg.norm(grad) <= tolerance * scale or np.max(np.abs(t * step)) < 1e-16:
                 return q
-            mesh_state, bearing_state = new_mesh, new_bearing
-        raise RuntimeError("static equilibrium: contact states did not settle")
+        raise RuntimeError(f"static equilibrium did not converge in {max_iterations} Newton steps "
+                           f"(residual {np.linalg.norm(grad):.3g} N)")
 
     def _translational_bearing_matrix(self) -> np.ndarray:
         K = np.zeros((self.n_dof, self.n_dof))
