@@ -183,7 +183,10 @@ def _check_value(section: str, key: str, value: Any) -> Any:
         if p.choices is not None and value not in p.choices:
             raise ConfigError(f"{name}: got {value!r}; accepted: {p.accepted()}")
     else:
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise ConfigError(f"{name}: got a number too large for a float; accepted: {p.accepted()}") from None
     if isinstance(value, float) and not math.isfinite(value):
         raise ConfigError(f"{name}: got {value!r}, not a finite number; accepted: {p.accepted()}")
     if p.low is not None and (value < p.low or (p.low_open and value == p.low)):
@@ -197,7 +200,7 @@ def validate(raw: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     """Check a nested mapping against :data:`SCHEMA` and return a normalised deep copy."""
     if not isinstance(raw, Mapping):
         raise ConfigError(f"configuration must be a mapping of sections, got {type(raw).__name__}")
-    unknown = sorted(set(raw) - set(SCHEMA))
+    unknown = sorted(str(k) for k in set(raw) - set(SCHEMA))
     if unknown:
         raise ConfigError(f"unknown section(s): {', '.join(unknown)}; accepted: {', '.join(SCHEMA)}")
     out: dict[str, dict[str, Any]] = {}
@@ -205,13 +208,14 @@ def validate(raw: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
         values = raw.get(section)
         if not isinstance(values, Mapping):
             raise ConfigError(f"missing section '{section}' (keys: {', '.join(params)})")
-        unknown = sorted(set(values) - set(params))
+        unknown = sorted(str(k) for k in set(values) - set(params))
         if unknown:
             raise ConfigError(f"unknown key(s) {', '.join(section + '.' + k for k in unknown)}; "
                               f"accepted in '{section}': {', '.join(params)}")
         missing = [k for k in params if k not in values]
         if missing:
-            raise ConfigError(f"missing key(s) {', '.join(section + '.' + k for k in missing)}")
+            raise ConfigError("missing key(s) " + "; ".join(f"{section}.{k} (accepted: {params[k].accepted()})"
+                                                            for k in missing))
         out[section] = {k: _check_value(section, k, values[k]) for k in params}
     _check_consistency(out)
     return out
@@ -256,6 +260,8 @@ def apply_overrides(raw: Mapping[str, Any], overrides: Iterable[str | tuple[str,
     """Return a copy of ``raw`` with overrides applied. Overrides are ``"a.b=v"`` strings, ``("a.b", v)`` pairs
     or a ``{"a.b": v}`` mapping."""
     cfg = copy.deepcopy(dict(raw))
+    if isinstance(overrides, str):
+        overrides = [overrides]
     items = overrides.items() if isinstance(overrides, Mapping) else overrides
     for item in items:
         if isinstance(item, str):
@@ -263,8 +269,8 @@ def apply_overrides(raw: Mapping[str, Any], overrides: Iterable[str | tuple[str,
         else:
             dotted, value = item
             section, key, _ = parse_override(f"{dotted}=null")
-        cfg.setdefault(section, {})
-        cfg[section] = dict(cfg[section])
+        current = cfg.get(section)
+        cfg[section] = dict(current) if isinstance(current, Mapping) else {}
         cfg[section][key] = value
     return cfg
 

@@ -171,3 +171,78 @@ class Simulator:
         return {"retained_modes": self.basis.n_modes, "modal_cutoff_hz": self.cutoff_hz,
                 "highest_retained_mode_hz": float(self.basis.frequencies_hz[-1]),
                 "step_s": self.step, "sample_rate_hz": self.sample_rate_hz, "substeps": self.substeps}
+
+
+class LumpedStream:
+    """The 1-DOF transmission-error model (``model.fidelity: lumped``) behind the :class:`Simulator` interface.
+
+    Built from the same gear and mesh parameters: m_e from the gear bodies' polar inertias and base radii, the
+    static force F = T / (rb1 cos(beta_b)), the TVMS shape, backlash and transmission error of the config. It has
+    no shafts or bearings, so the torsion and bearing channels are zero and the centre distance is the nominal
+    one; its mesh damping acts at all times (Kahraman & Singh form)."""
+
+    def __init__(self, model: GearboxModel | dict, speed_rpm: float | None = None,
+                 sample_rate_hz: float | None = None, substeps: int | None = None):
+        from ..model.lumped import LumpedParameters, LumpedSimulator  # noqa: PLC0415 (only this fidelity needs it)
+
+        self.model = model if isinstance(model, GearboxModel) else GearboxModel(model)
+        mesh = self.model.mesh
+        solver = self.model.config["solver"]
+        self.sample_rate_hz = float(sample_rate_hz or solver["sample_rate_hz"])
+        self.substeps = int(substeps or solver["substeps"])
+        self.sample_period = 1.0 / self.sample_rate_hz
+        self.step = self.sample_period / self.substeps
+        self.max_speed_rpm = self.model.config["load"]["max_speed_rpm"]
+        self.params = LumpedParameters(
+            equivalent_mass=self.model.equivalent_mass, mesh_stiffness_mean=mesh.stiffness_mean,
+            mesh_stiffness_amplitude=mesh.stiffness_amplitude, mesh_damping=mesh.damping,
+            half_backlash=mesh.half_backlash, static_force=mesh.drive_sign * self.model.static_mesh_force,
+            te_amplitude=mesh.te_amplitude, te_phase=mesh.te_phase, stiffness_table=mesh.tvms_table)
+        self._sim = LumpedSimulator(self.params, self.sample_period, self.substeps,
+                                    max_displacement=solver["max_displacement"])
+        self._initial_state = self._sim.state  # the static equilibrium
+        self._speed = Simulator._check_speed(self, speed_rpm if speed_rpm is not None
+                                             else self.model.config["load"]["speed_rpm"])
+        self.samples_done = 0
+
+    _check_speed = Simulator._check_speed
+    speed_rpm = Simulator.speed_rpm
+    time = Simulator.time
+    run_for = Simulator.run_for
+    run_mesh_periods = Simulator.run_mesh_periods
+
+    def reset(self) -> None:
+        self._sim.reset(state=self._initial_state)
+        self.samples_done = 0
+
+    def run(self, n_samples: int, speed_end_rpm: float | None = None) -> Chunk:
+        n_samples = int(n_samples)
+        if n_samples < 1:
+            raise ValueError(f"n_samples: got {n_samples}; accepted: >= 1")
+        start = self._speed
+        end = start if speed_end_rpm is None else self._check_speed(speed_end_rpm)
+        f_mesh = self.model.geometry.mesh_frequency_hz
+        try:
+            r = self._sim.run_chunk(n_samples, f_mesh(start), f_mesh(end))
+        except RuntimeError as exc:
+            raise SimulationDiverged(self._sim.time, "lumped transmission error", str(exc)) from None
+        data = np.zeros((n_samples, sg.N_CHANNELS))
+        for name in ("dte", "dte_rate", "mesh_stiffness", "mesh_force", "contact_state", "mesh_phase"):
+            data[:, sg.CHANNEL_INDEX[name]] = r[name]
+        data[:, sg.COL_BACKLASH] = 2.0 * self.params.half_backlash
+        data[:, sg.COL_CENTRE_DISTANCE] = self.model.mesh.centre_distance
+        data[:, sg.COL_SPEED] = r["mesh_frequency_hz"] * 60.0 / self.model.geometry.pinion_teeth
+        strobes = np.zeros((len(r["strobe_time"]), sg.N_CHANNELS))
+        strobes[:, sg.COL_DTE] = r["strobe_state"][:, 0]
+        strobes[:, sg.COL_DTE_RATE] = r["strobe_state"][:, 1]
+        self._speed = end
+        self.samples_done += n_samples
+        return Chunk(r["time"], data, r["strobe_time"], strobes)
+
+
+def make_simulator(cfg: dict, **kwargs) -> Simulator | LumpedStream:
+    """The simulator of the configured fidelity (``model.fidelity``)."""
+    if cfg["model"]["fidelity"] == "lumped":
+        kwargs.pop("cutoff_hz", None)
+        return LumpedStream(cfg, **kwargs)
+    return Simulator(cfg, **kwargs)

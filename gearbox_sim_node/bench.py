@@ -1,0 +1,95 @@
+"""``gearbox-sim bench``: real-time factor of the fast kernel and its speed-up against scipy, side by side.
+
+For each speed (FE model, the configured case, default ``coupled``):
+
+1. real-time factor: simulated seconds per wall second of the fast kernel on one core, after a warm-up, over
+   ``RTF_SECONDS`` of simulated time at the configured step and cutoff;
+2. accuracy: from the static equilibrium, ``n`` mesh periods (about ``ACCURACY_SECONDS`` of simulated time) are
+   integrated by the fast kernel and by ``solve_ivp`` (BDF) on the full matrices; a tight scipy run
+   (rtol 1e-8) is the truth and the Poincare error is the largest strobe DTE difference from it;
+3. speed-up: scipy is rerun at looser tolerances, and the loosest one whose Poincare error is no larger than
+   the kernel's sets scipy's cost; the speed-up is scipy's wall time per simulated second over the kernel's,
+   measured in the same process. If no tolerance matches, the tightest is used and the row says so.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+import time
+
+import numpy as np
+
+from .model.assembly import GearboxModel
+from .model.config import apply_overrides, validate
+from .solver.reference import ReferenceIntegrator
+from .solver.stream import Simulator
+
+RTF_SECONDS = 1.0
+ACCURACY_SECONDS = 0.0066
+TRUTH_RTOL = 1e-8
+CANDIDATE_RTOLS = (1e-3, 1e-4, 1e-5, 1e-6)
+
+
+def run_bench(cfg: dict, speeds_rpm, quick: bool = False, log=None) -> list[dict]:
+    if cfg["model"]["fidelity"] != "fe":
+        cfg = validate(apply_overrides(cfg, ["model.fidelity=fe"]))
+    model = GearboxModel(cfg)
+    reference = ReferenceIntegrator(model)
+    rtf_seconds = 0.25 if quick else RTF_SECONDS
+    candidates = CANDIDATE_RTOLS[1:3] if quick else CANDIDATE_RTOLS
+    rows = []
+    for speed in speeds_rpm:
+        sim = Simulator(model, speed_rpm=speed)
+        sim.run(10)  # warm-up: numba compilation / cache load
+        sim.reset()
+        start = time.perf_counter()
+        sim.run_for(rtf_seconds)
+        kernel_wall = time.perf_counter() - start
+        rtf = sim.time / kernel_wall
+
+        f_mesh = model.geometry.mesh_frequency_hz(speed)
+        n = max(4, int(round(ACCURACY_SECONDS * f_mesh)))
+        truth = reference.run(speed, n, rtol=TRUTH_RTOL, atol=TRUTH_RTOL * 1e-6)
+        truth_dte = truth.strobe("dte")
+        sim.reset()
+        chunk = sim.run_mesh_periods(n + 0.5)
+        kernel_dte = chunk.strobe("dte")[:n]
+        kernel_error = float(np.max(np.abs(kernel_dte - truth_dte)))
+        scale = float(np.ptp(chunk.channel("dte")))
+        chosen = None
+        tried = []
+        for rtol in candidates:
+            r = reference.run(speed, n, rtol=rtol, atol=rtol * 1e-6)
+            err = float(np.max(np.abs(r.strobe("dte") - truth_dte)))
+            tried.append({"rtol": rtol, "poincare_error_m": err, "wall_s": r.wall_s})
+            if err <= kernel_error:
+                chosen = tried[-1]
+                break
+        matched = chosen is not None
+        if chosen is None:
+            chosen = tried[-1]
+        sim_seconds = n / f_mesh
+        scipy_per_sim_s = chosen["wall_s"] / sim_seconds
+        kernel_per_sim_s = 1.0 / rtf
+        row = {
+            "case": model.case, "speed_rpm": speed, "real_time_factor": rtf,
+            "speedup_vs_scipy": scipy_per_sim_s / kernel_per_sim_s,
+            "kernel_poincare_error_m": kernel_error, "dte_peak_to_peak_m": scale,
+            "kernel_relative_error": kernel_error / scale if scale > 0 else math.nan,
+            "scipy_rtol": chosen["rtol"], "scipy_poincare_error_m": chosen["poincare_error_m"],
+            "scipy_accuracy_matched": matched, "scipy_wall_s_per_simulated_s": scipy_per_sim_s,
+            "accuracy_mesh_periods": n, "retained_modes": sim.basis.n_modes, "step_s": sim.step,
+            "cores": os.cpu_count(), "machine": platform.processor() or platform.machine(),
+            "scipy_runs": tried,
+        }
+        rows.append(row)
+        if log:
+            log(f"{model.case:>10s} {speed:7.0f} r/min: real-time factor {rtf:7.1f}, "
+                f"speed-up vs scipy {row['speedup_vs_scipy']:9.0f}x "
+                f"(kernel Poincare error {kernel_error * 1e9:.2f} nm = {row['kernel_relative_error'] * 100:.2f} % "
+                f"of DTE p-p; scipy rtol {chosen['rtol']:g} {'matches' if matched else 'does NOT match'} "
+                f"with {chosen['poincare_error_m'] * 1e9:.2f} nm; {chosen['wall_s']:.1f} s for "
+                f"{sim_seconds * 1e3:.1f} ms)")
+    return rows

@@ -1,0 +1,206 @@
+"""``gearbox-sim``: describe the model, list its modes, run it, benchmark it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from . import signals as sg
+from .model.config import ConfigError, load_config
+
+
+def _add_config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", type=Path, default=None, help="model config YAML (default: msg_configs/paper.yaml)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override one parameter, e.g. --set mesh.half_backlash=4e-6 (repeatable)")
+
+
+def _config(args) -> dict:
+    return load_config(args.config, args.overrides)
+
+
+def describe(cfg: dict) -> dict:
+    """Derived quantities of a configuration (SI units unless a key names another)."""
+    from .model.assembly import GearboxModel
+    from .model.iso6336 import mean_mesh_stiffness_iso6336
+    from .solver.stream import make_simulator
+
+    model = GearboxModel(cfg)
+    geo = model.geometry
+    sim = make_simulator(cfg)
+    iso = mean_mesh_stiffness_iso6336(geo.pinion_teeth, geo.wheel_teeth, geo.normal_module,
+                                      geo.normal_pressure_angle, geo.helix_angle, geo.face_width,
+                                      geo.contact_ratio_profile,
+                                      basic_rack_dedendum_factor=cfg["gears"]["dedendum_coefficient"])
+    speed = cfg["load"]["speed_rpm"]
+    out = {
+        "version": __version__,
+        "case": model.case,
+        "fidelity": cfg["model"]["fidelity"],
+        "pitch_radius_m": list(geo.pitch_radii),
+        "base_radius_m": list(geo.base_radii),
+        "tip_radius_m": list(geo.tip_radii),
+        "centre_distance_m": geo.centre_distance,
+        "transverse_module_m": geo.transverse_module,
+        "transverse_pressure_angle_deg": math.degrees(geo.transverse_pressure_angle),
+        "base_helix_angle_deg": math.degrees(geo.base_helix_angle),
+        "contact_ratio_profile": geo.contact_ratio_profile,
+        "contact_ratio_face": geo.contact_ratio_face,
+        "gear_ratio": geo.gear_ratio,
+        "pinion": {"mass_kg": model.pinion.mass, "polar_inertia_kg_m2": model.pinion.polar_inertia,
+                   "diametral_inertia_kg_m2": model.pinion.diametral_inertia},
+        "wheel": {"mass_kg": model.wheel.mass, "polar_inertia_kg_m2": model.wheel.polar_inertia,
+                  "diametral_inertia_kg_m2": model.wheel.diametral_inertia},
+        "equivalent_mass_kg": model.equivalent_mass,
+        "mesh_stiffness_configured_N_per_m": model.mesh.stiffness_mean,
+        "mesh_stiffness_iso6336_N_per_m": iso["mean_mesh_stiffness_N_per_m"],
+        "mesh_damping_N_s_per_m": model.mesh.damping,
+        "static_mesh_force_N": model.static_mesh_force,
+        "speed_rpm": speed,
+        "mesh_frequency_hz": geo.mesh_frequency_hz(speed),
+        "dof_count": model.n_dof,
+        "rayleigh_alpha_per_s": model.rayleigh_alpha,
+        "rayleigh_beta_s": model.rayleigh_beta,
+        "step_s": sim.step,
+        "sample_rate_hz": sim.sample_rate_hz,
+        "substeps": sim.substeps,
+    }
+    if cfg["model"]["fidelity"] == "fe":
+        out.update({"modal_cutoff_hz": sim.cutoff_hz, "retained_modes": sim.basis.n_modes,
+                    "highest_retained_mode_hz": float(sim.basis.frequencies_hz[-1]),
+                    "first_dropped_mode_hz": float(next(iter(model.natural_frequencies()[sim.basis.n_modes:]),
+                                                        math.nan))})
+    return out
+
+
+def modes(cfg: dict, count: int) -> list[dict]:
+    from .model.assembly import GearboxModel
+
+    model = GearboxModel(cfg)
+    f = model.natural_frequencies()
+    shapes = model.mode_shapes()
+    return [{"index": i + 1, "frequency_hz": float(f[i]), "description": model.describe_mode(shapes[:, i])}
+            for i in range(min(count, f.size))]
+
+
+def run_point(cfg: dict, speed_rpm: float, mesh_periods: float, settle_periods: float) -> tuple[dict, object]:
+    """Simulate one operating point; return a summary and the recorded chunk."""
+    from .solver.stream import make_simulator
+
+    sim = make_simulator(cfg, speed_rpm=speed_rpm)
+    sim.run(1)  # warm-up (numba compilation or cache load), not timed
+    sim.reset()
+    start = time.perf_counter()
+    if settle_periods > 0:
+        sim.run_mesh_periods(settle_periods)
+    chunk = sim.run_mesh_periods(mesh_periods)
+    wall = time.perf_counter() - start
+    state = chunk.channel("contact_state")
+    dte = chunk.channel("dte")
+    strobe = chunk.strobe("dte")
+    summary = {
+        "case": cfg["model"]["case"], "fidelity": cfg["model"]["fidelity"], "speed_rpm": speed_rpm,
+        "simulated_s": sim.time, "wall_s": wall, "real_time_factor": sim.time / wall,
+        "dte_mean_m": float(dte.mean()), "dte_peak_to_peak_m": float(np.ptp(dte)),
+        "tooth_separation_fraction": float(np.mean(state == 0)),
+        "back_side_contact_fraction": float(np.mean(state == -1)),
+        "poincare_points": int(strobe.size), "poincare_dte_spread_m": float(np.ptp(strobe)) if strobe.size else 0.0,
+    }
+    return summary, chunk
+
+
+def _print_table(d: dict, indent: str = "") -> None:
+    for k, v in d.items():
+        if isinstance(v, dict):
+            print(f"{indent}{k}:")
+            _print_table(v, indent + "  ")
+        elif isinstance(v, float):
+            print(f"{indent}{k}: {v:.6g}")
+        elif isinstance(v, list):
+            print(f"{indent}{k}: " + ", ".join(f"{x:.6g}" if isinstance(x, float) else str(x) for x in v))
+        else:
+            print(f"{indent}{k}: {v}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="gearbox-sim", description=__doc__)
+    parser.add_argument("--version", action="version", version=__version__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("describe", help="derived quantities of the model")
+    _add_config_args(p)
+    p.add_argument("--json", action="store_true")
+
+    p = sub.add_parser("modes", help="natural frequencies of the linearised FE model")
+    _add_config_args(p)
+    p.add_argument("--count", type=int, default=20)
+    p.add_argument("--json", action="store_true")
+
+    p = sub.add_parser("run", help="simulate one operating point and summarise it")
+    _add_config_args(p)
+    p.add_argument("--speed-rpm", type=float, default=None, help="pinion speed (default: load.speed_rpm)")
+    p.add_argument("--settle-periods", type=float, default=300.0, help="mesh periods discarded first")
+    p.add_argument("--mesh-periods", type=float, default=100.0, help="mesh periods recorded")
+    p.add_argument("--out", type=Path, default=None, help="write the recorded signals to this .npz file")
+    p.add_argument("--json", action="store_true")
+
+    p = sub.add_parser("bench", help="real-time factor and speed-up against scipy")
+    _add_config_args(p)
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--speeds-rpm", type=str, default="1000,4000,8000")
+    p.add_argument("--quick", action="store_true", help="shorter runs (less precise figures)")
+
+    args = parser.parse_args(argv)
+    try:
+        cfg = _config(args)
+        if args.command == "describe":
+            d = describe(cfg)
+            print(json.dumps(d, indent=2)) if args.json else _print_table(d)
+        elif args.command == "modes":
+            if args.count < 1:
+                raise ConfigError(f"--count: got {args.count}; accepted: >= 1")
+            rows = modes(cfg, args.count)
+            if args.json:
+                print(json.dumps(rows, indent=2))
+            else:
+                for r in rows:
+                    print(f"{r['index']:4d} {r['frequency_hz']:12.2f} Hz  {r['description']}")
+        elif args.command == "run":
+            speed = cfg["load"]["speed_rpm"] if args.speed_rpm is None else args.speed_rpm
+            for name, value in (("--mesh-periods", args.mesh_periods), ("--settle-periods", args.settle_periods)):
+                if not (math.isfinite(value) and value >= (1 if name == "--mesh-periods" else 0)):
+                    raise ConfigError(f"{name}: got {value!r}; accepted: a finite number >= "
+                                      f"{1 if name == '--mesh-periods' else 0}")
+            summary, chunk = run_point(cfg, speed, args.mesh_periods, args.settle_periods)
+            if args.out is not None:
+                args.out.parent.mkdir(parents=True, exist_ok=True)
+                np.savez_compressed(args.out, time=chunk.time, data=chunk.data, channels=np.array(sg.CHANNEL_NAMES),
+                                    units=np.array([c.unit for c in sg.CHANNELS]), strobe_time=chunk.strobe_time,
+                                    strobe_data=chunk.strobe_data)
+                summary["out"] = str(args.out)
+            print(json.dumps(summary, indent=2)) if args.json else _print_table(summary)
+        elif args.command == "bench":
+            from .bench import run_bench
+
+            speeds = [float(s) for s in args.speeds_rpm.split(",") if s.strip()]
+            rows = run_bench(cfg, speeds, quick=args.quick, log=None if args.json else print)
+            if args.json:
+                print(json.dumps(rows, indent=2))
+    except ConfigError as exc:
+        print(f"gearbox-sim: error: {exc}", file=sys.stderr)
+        return 2
+    except (ValueError, RuntimeError) as exc:
+        print(f"gearbox-sim: error: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
