@@ -14,8 +14,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .. import signals as sg
-from .forces import N_DIAG, nonlinear_forces, write_channels
+from .forces import (D_BACKLASH, D_DELTA, N_DIAG, P_COS_PHI0, P_K_MEAN, P_SIN_PHI0, Y_A, Y_B, Y_BEARING, Y_C,
+                     nonlinear_forces, write_channels)
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
@@ -71,28 +71,77 @@ def _torsion(trows, eta, out):
 
 
 @njit(cache=True)
+def _solve_small(A, b, n):
+    """Solve the leading n x n block of A x = b in place (Gaussian elimination, partial pivoting); x -> b."""
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(A[r, c]) > abs(A[p, c]):
+                p = r
+        if p != c:
+            for k in range(n):
+                A[c, k], A[p, k] = A[p, k], A[c, k]
+            b[c], b[p] = b[p], b[c]
+        for r in range(c + 1, n):
+            f = A[r, c] / A[c, c]
+            for k in range(c, n):
+                A[r, k] -= f * A[c, k]
+            b[r] -= f * b[c]
+    for c in range(n - 1, -1, -1):
+        s = b[c]
+        for k in range(c + 1, n):
+            s -= A[c, k] * b[k]
+        b[c] = s / A[c, c]
+
+
+@njit(cache=True)
+def _implicit_coordinates(y, mp, cphi0, sphi0, z):
+    """The 13 implicit coordinates: z0 = V0 . q12 (mesh), z1..12 = the bearing translations."""
+    z[0] = cphi0 * y[Y_A] + sphi0 * y[Y_B] + y[Y_C]
+    for j in range(12):
+        z[1 + j] = y[Y_BEARING + j]
+
+
+@njit(cache=True)
 def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_end_rpm,
-              rows, trows, eta, eta_dot, g_prev, clock, E, G, g_static,
+              rows, trows, irows, W, implicit, eta, eta_dot, ge_prev, y_prev, kappa_prev, clock, E, G, g_static,
               mp, table, bk, bc, bcl, bound,
               out, strobe_out):
     """Advance the modal state in place.
 
-    rows: R = P Phi (N_PROJ x modes); trows: torsion rows (2 x modes).
+    rows: R = P Phi (N_PROJ x modes); trows: torsion rows (2 x modes); irows: modal vectors rho (13 x modes)
+    of the implicit coordinates; W[i, j] = sum_m rho_i,m G1_m rho_j,m; implicit: 1 treats the springs that the
+    force law cancels (a separated mesh, a bearing inside its clearance) implicitly, 0 keeps every remainder
+    explicit (plain exponential Adams-Bashforth 2).
+    State kept between calls: eta, eta_dot, ge_prev (explicit modal force of the last step), y_prev, kappa_prev.
     clock: float64[4] = [time (s), mesh phase in [0, 2 pi) (rad), has_previous_force (0/1), strobe count].
     out: (n_samples, N_CHANNELS); strobe_out: (capacity, 1 + N_CHANNELS) rows of [time, channels...].
     Returns (status, projection row or -1, time of failure)."""
     nm = eta.shape[0]
     n_proj = rows.shape[0]
+    n_imp = irows.shape[0]
     y = np.empty(n_proj)
     yd = np.empty(n_proj)
     Q = np.empty(n_proj)
     diag = np.empty(N_DIAG)
     tors = np.empty(2)
-    g = np.empty(nm)
+    ge = np.empty(nm)
+    gi = np.empty(nm)
+    aq = np.empty(nm)
+    av = np.empty(nm)
+    corr = np.empty(nm)
     eta0 = np.empty(nm)
     eta_dot0 = np.empty(nm)
     ei = np.empty(nm)
     edi = np.empty(nm)
+    z = np.empty(n_imp)
+    zp = np.empty(n_imp)
+    kappa = np.empty(n_imp)
+    act = np.empty(n_imp, dtype=np.int64)
+    A = np.empty((n_imp, n_imp))
+    rhs = np.empty(n_imp)
+    cphi0 = mp[P_COS_PHI0]
+    sphi0 = mp[P_SIN_PHI0]
     n_steps = n_samples * substeps
     t_start = clock[0]
     t = t_start
@@ -115,16 +164,90 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                 return status, bad, t
             _torsion(trows, eta, tors)
             write_channels(y, tors, diag, speed, phase, out[k // substeps])
-        _modal_force(rows, Q, g_static, g)
+        # Split the remainder: the springs it cancels (kappa z rho) go implicit, the rest stays explicit.
+        _implicit_coordinates(y, mp, cphi0, sphi0, z)
+        n_act = 0
+        for i in range(n_imp):
+            kappa[i] = 0.0
+        if implicit:
+            if abs(diag[D_DELTA]) < 0.5 * diag[D_BACKLASH]:  # strictly inside the backlash
+                kappa[0] = mp[P_K_MEAN]
+            for j in range(12):
+                if abs(y[Y_BEARING + j]) < bcl[j]:
+                    kappa[1 + j] = bk[j]
+            for i in range(n_imp):
+                if kappa[i] != 0.0:
+                    act[n_act] = i
+                    n_act += 1
+        if kappa[0] != 0.0:
+            kz = kappa[0] * z[0]
+            Q[Y_A] -= kz * cphi0
+            Q[Y_B] -= kz * sphi0
+            Q[Y_C] -= kz
+        for j in range(12):
+            if kappa[1 + j] != 0.0:
+                Q[Y_BEARING + j] -= kappa[1 + j] * z[1 + j]
+        _modal_force(rows, Q, g_static, ge)
         for i in range(nm):
-            g1 = g[i] - g_prev[i] if has_prev else 0.0
+            gi[i] = 0.0
+        for a in range(n_act):
+            c = act[a]
+            kz = kappa[c] * z[c]
+            for i in range(nm):
+                gi[i] += kz * irows[c, i]
+        if has_prev:
+            # Keep the explicit history consistent when a spring moved between the explicit and implicit parts.
+            changed = False
+            for c in range(n_imp):
+                if kappa[c] != kappa_prev[c]:
+                    changed = True
+            if changed:
+                _implicit_coordinates(y_prev, mp, cphi0, sphi0, zp)
+                for c in range(n_imp):
+                    dk = kappa[c] - kappa_prev[c]
+                    if dk != 0.0:
+                        dkz = dk * zp[c]
+                        for i in range(nm):
+                            ge_prev[i] -= dkz * irows[c, i]
+        for i in range(nm):
+            g1 = ge[i] - ge_prev[i] if has_prev else 0.0
             q = eta[i]
             v = eta_dot[i]
             eta0[i] = q
             eta_dot0[i] = v
-            eta[i] = E[i, 0] * q + E[i, 1] * v + G[i, 0] * g[i] + G[i, 1] * g1
-            eta_dot[i] = E[i, 2] * q + E[i, 3] * v + G[i, 2] * g[i] + G[i, 3] * g1
-            g_prev[i] = g[i]
+            g0 = ge[i] + gi[i]
+            aq[i] = E[i, 0] * q + E[i, 1] * v + G[i, 0] * g0 + G[i, 1] * (g1 - gi[i])
+            av[i] = E[i, 2] * q + E[i, 3] * v + G[i, 2] * g0 + G[i, 3] * (g1 - gi[i])
+            ge_prev[i] = ge[i]
+        if n_act > 0:
+            # (I - W kappa) z_{k+1} = rho^T a  on the active implicit coordinates.
+            for a in range(n_act):
+                ca = act[a]
+                s = 0.0
+                for i in range(nm):
+                    s += irows[ca, i] * aq[i]
+                rhs[a] = s
+                for b in range(n_act):
+                    cb = act[b]
+                    A[a, b] = (1.0 if a == b else 0.0) - W[ca, cb] * kappa[cb]
+            _solve_small(A, rhs, n_act)
+            for i in range(nm):
+                corr[i] = 0.0
+            for a in range(n_act):
+                ca = act[a]
+                kz = kappa[ca] * rhs[a]
+                for i in range(nm):
+                    corr[i] += kz * irows[ca, i]
+            for i in range(nm):
+                aq[i] += G[i, 1] * corr[i]
+                av[i] += G[i, 3] * corr[i]
+        for i in range(nm):
+            eta[i] = aq[i]
+            eta_dot[i] = av[i]
+        for r in range(n_proj):
+            y_prev[r] = y[r]
+        for c in range(n_imp):
+            kappa_prev[c] = kappa[c]
         has_prev = True
         new_phase = phase + omega_m * step
         if new_phase >= TWO_PI:

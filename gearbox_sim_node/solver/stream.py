@@ -15,7 +15,7 @@ from .. import signals as sg
 from ..model.assembly import GearboxModel
 from ..model.config import ConfigError
 from . import kernel
-from .forces import N_PROJ, ForceLaw
+from .forces import N_PROJ, P_COS_PHI0, P_SIN_PHI0, Y_A, Y_BEARING, Y_C, ForceLaw
 
 PROJECTION_LABELS = ("mesh deflection (cos part)", "mesh deflection (sin part)", "mesh deflection (constant part)",
                      "centre-line offset x", "centre-line offset y",
@@ -54,8 +54,9 @@ class Simulator:
     """Fast FE simulation of a :class:`GearboxModel` (or a config dict) by modal reduction."""
 
     def __init__(self, model: GearboxModel | dict, speed_rpm: float | None = None, cutoff_hz: float | None = None,
-                 sample_rate_hz: float | None = None, substeps: int | None = None):
+                 sample_rate_hz: float | None = None, substeps: int | None = None, implicit_contacts: bool = True):
         self.model = model if isinstance(model, GearboxModel) else GearboxModel(model)
+        self.implicit_contacts = bool(implicit_contacts)
         solver = self.model.config["solver"]
         self.sample_rate_hz = float(sample_rate_hz or solver["sample_rate_hz"])
         self.substeps = int(substeps or solver["substeps"])
@@ -70,6 +71,11 @@ class Simulator:
         self.law = ForceLaw(self.model)
         self.rows = np.ascontiguousarray(self.law.P @ self.basis.shapes)
         self.torsion_rows = np.ascontiguousarray(self.law.T @ self.basis.shapes)
+        # Modal vectors of the implicit coordinates (V0 . q12 and the 12 bearing translations) and their
+        # coupling through the step's force-slope coefficient G1.
+        w = np.array([self.law.mp[P_COS_PHI0], self.law.mp[P_SIN_PHI0], 1.0])
+        self.implicit_rows = np.ascontiguousarray(np.vstack([w @ self.rows[Y_A:Y_C + 1], self.rows[Y_BEARING:]]))
+        self.implicit_coupling = (self.implicit_rows * self.G[:, 1]) @ self.implicit_rows.T
         self.pinion_teeth = self.model.geometry.pinion_teeth
         self._speed = self._check_speed(speed_rpm if speed_rpm is not None else self.model.config["load"]["speed_rpm"])
         self.reset()
@@ -80,7 +86,9 @@ class Simulator:
         nm = self.basis.n_modes
         self.eta = np.zeros(nm)
         self.eta_dot = np.zeros(nm)
-        self.g_prev = np.zeros(nm)
+        self.ge_prev = np.zeros(nm)
+        self.y_prev = np.zeros(N_PROJ)
+        self.kappa_prev = np.zeros(13)
         self.clock = np.zeros(4)
         if initial == "static":
             self.eta[:] = self.basis.project(self.model, self.model.static_equilibrium())
@@ -107,11 +115,13 @@ class Simulator:
         return value
 
     def get_state(self) -> dict:
-        return {"eta": self.eta.copy(), "eta_dot": self.eta_dot.copy(), "g_prev": self.g_prev.copy(),
-                "clock": self.clock.copy(), "samples_done": self.samples_done, "speed_rpm": self._speed}
+        return {"eta": self.eta.copy(), "eta_dot": self.eta_dot.copy(), "ge_prev": self.ge_prev.copy(),
+                "y_prev": self.y_prev.copy(), "kappa_prev": self.kappa_prev.copy(), "clock": self.clock.copy(),
+                "samples_done": self.samples_done, "speed_rpm": self._speed}
 
     def set_state(self, state: dict) -> None:
-        self.eta[:], self.eta_dot[:], self.g_prev[:] = state["eta"], state["eta_dot"], state["g_prev"]
+        self.eta[:], self.eta_dot[:], self.ge_prev[:] = state["eta"], state["eta_dot"], state["ge_prev"]
+        self.y_prev[:], self.kappa_prev[:] = state["y_prev"], state["kappa_prev"]
         self.clock[:] = state["clock"]
         self.samples_done = state["samples_done"]
         self._speed = state["speed_rpm"]
@@ -137,7 +147,8 @@ class Simulator:
         law = self.law
         status, where, t_fail = kernel.run_chunk(
             n_samples, self.substeps, self.step, float(self.pinion_teeth), start, end,
-            self.rows, self.torsion_rows, self.eta, self.eta_dot, self.g_prev, self.clock, self.E, self.G,
+            self.rows, self.torsion_rows, self.implicit_rows, self.implicit_coupling, int(self.implicit_contacts),
+            self.eta, self.eta_dot, self.ge_prev, self.y_prev, self.kappa_prev, self.clock, self.E, self.G,
             self.basis.static_modal_force, law.mp, law.table, law.bk, law.bc, law.bcl, self.bound,
             out, strobes)
         if status != kernel.STATUS_OK:

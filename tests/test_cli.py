@@ -1,0 +1,234 @@
+"""Tests of the ``gearbox-sim`` command line (gearbox_sim_node.cli), run in-process through ``main(argv)``.
+
+``bench`` is not exercised (it is slow). One subprocess test checks the installed console script.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gearbox_sim_node import __version__
+from gearbox_sim_node import signals as sg
+from gearbox_sim_node.cli import main
+
+DESCRIBE_KEYS = ("pitch_radius_m", "base_radius_m", "centre_distance_m", "contact_ratio_profile",
+                 "contact_ratio_face", "pinion", "wheel", "mesh_stiffness_iso6336_N_per_m", "dof_count",
+                 "modal_cutoff_hz", "retained_modes", "step_s")
+
+
+def run_cli(capsys, *argv):
+    """(exit code, stdout, stderr) of ``gearbox-sim argv...``."""
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def expect_error(capsys, *argv, fragments=()):
+    code, out, err = run_cli(capsys, *argv)
+    assert code == 2, (code, out, err)
+    assert err.startswith("gearbox-sim: error: "), err
+    for frag in fragments:
+        assert frag in err, f"{frag!r} not in {err!r}"
+    return err
+
+
+# ----------------------------------------------------------------------------------------- describe
+@pytest.fixture(scope="module")
+def described():
+    """``describe --json`` (module-scoped: it builds the model and the modal basis)."""
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = main(["describe", "--json"])
+    assert code == 0
+    return json.loads(buf.getvalue())
+
+
+def test_describe_json(described):
+    d = described
+    for key in DESCRIBE_KEYS:
+        assert key in d, key
+    assert d["version"] == __version__
+    assert d["case"] == "coupled" and d["fidelity"] == "fe"
+    rp, rb = d["pitch_radius_m"], d["base_radius_m"]
+    assert len(rp) == 2 and len(rb) == 2
+    assert all(0 < b < p for b, p in zip(rb, rp))
+    assert d["centre_distance_m"] == pytest.approx(0.15943, abs=1e-5)
+    assert d["centre_distance_m"] == pytest.approx(sum(rp), rel=1e-12)  # no profile shift
+    assert d["contact_ratio_profile"] == pytest.approx(1.42, abs=0.01)
+    assert d["contact_ratio_face"] == pytest.approx(0.75, abs=0.01)
+    # gear bodies: solid steel disks of pitch radius and face width 35 mm
+    for name, r in (("pinion", rp[0]), ("wheel", rp[1])):
+        mass = d[name]["mass_kg"]
+        assert mass == pytest.approx(7850.0 * math.pi * r * r * 0.035, rel=1e-9)
+        assert d[name]["polar_inertia_kg_m2"] == pytest.approx(0.5 * mass * r * r, rel=1e-9)
+    assert d["wheel"]["mass_kg"] > d["pinion"]["mass_kg"] > 0
+    assert d["mesh_stiffness_iso6336_N_per_m"] == pytest.approx(6e8, rel=0.15)
+    assert d["mesh_stiffness_configured_N_per_m"] == 6e8
+    assert d["dof_count"] == 252
+    assert d["modal_cutoff_hz"] == 20000.0
+    assert isinstance(d["retained_modes"], int) and 0 < d["retained_modes"] < d["dof_count"]
+    assert d["highest_retained_mode_hz"] <= d["modal_cutoff_hz"] < d["first_dropped_mode_hz"]
+    assert d["step_s"] == pytest.approx(1.0 / (20000.0 * 5), rel=1e-12)
+    assert d["mesh_frequency_hz"] == pytest.approx(23 * 4000 / 60, rel=1e-12)
+
+
+def test_describe_text_prints_the_same_keys(capsys, described):
+    code, out, err = run_cli(capsys, "describe")
+    assert code == 0 and err == ""
+    lines = out.splitlines()
+    top = {ln.split(":", 1)[0] for ln in lines if ln and not ln.startswith(" ")}
+    assert top == set(described)
+    values = dict(ln.split(": ", 1) for ln in lines if ": " in ln and not ln.startswith(" "))
+    assert float(values["centre_distance_m"]) == pytest.approx(described["centre_distance_m"], rel=1e-5)
+    assert int(values["dof_count"]) == 252
+    assert int(values["retained_modes"]) == described["retained_modes"]
+    assert [float(x) for x in values["pitch_radius_m"].split(",")] == pytest.approx(described["pitch_radius_m"],
+                                                                                   rel=1e-5)
+    nested = {ln.strip().split(":", 1)[0] for ln in lines if ln.startswith("  ")}
+    assert {"mass_kg", "polar_inertia_kg_m2", "diametral_inertia_kg_m2"} <= nested
+
+
+def test_describe_follows_overrides(capsys):
+    code, out, _ = run_cli(capsys, "describe", "--json", "--set", "model.fidelity=lumped",
+                           "--set", "load.speed_rpm=3000")
+    assert code == 0
+    d = json.loads(out)
+    assert d["fidelity"] == "lumped" and d["speed_rpm"] == 3000.0
+    assert d["mesh_frequency_hz"] == pytest.approx(23 * 3000 / 60, rel=1e-12)
+    assert "retained_modes" not in d  # FE-only entries
+
+
+# -------------------------------------------------------------------------------------------- modes
+def test_modes_json(capsys):
+    code, out, err = run_cli(capsys, "modes", "--json", "--count", "5")
+    assert code == 0 and err == ""
+    rows = json.loads(out)
+    assert isinstance(rows, list) and len(rows) == 5
+    f = [r["frequency_hz"] for r in rows]
+    assert all(x > 0 for x in f)
+    assert f == sorted(f)
+    assert [r["index"] for r in rows] == [1, 2, 3, 4, 5]
+    for r in rows:
+        assert isinstance(r["description"], str) and r["description"].strip()
+    # text output: one line per mode, same frequencies
+    code, out, _ = run_cli(capsys, "modes", "--count", "3")
+    assert code == 0
+    lines = out.strip().splitlines()
+    assert len(lines) == 3
+    assert float(lines[0].split()[1]) == pytest.approx(f[0], abs=0.01)
+
+
+@pytest.mark.parametrize("count", ["0", "-3"])
+def test_modes_count_must_be_positive(capsys, count):
+    expect_error(capsys, "modes", "--count", count, fragments=("--count", "accepted: >= 1"))
+
+
+# ---------------------------------------------------------------------------------- config errors
+@pytest.mark.parametrize("command", ["describe", "modes", "run"])
+def test_out_of_range_override_exits_2(capsys, command):
+    expect_error(capsys, command, "--set", "mesh.half_backlash=-1",
+                 fragments=("mesh.half_backlash", "accepted: float in [0, 0.001]"))
+
+
+@pytest.mark.parametrize("override, fragments", [
+    ("mesh.no_such_key=1", ("unknown key 'mesh.no_such_key'", "half_backlash")),
+    ("nosection.key=1", ("unknown section 'nosection'",)),
+    ("mesh.half_backlash", ("expected section.key=value",)),
+    ("model.case=loose", ("model.case", "accepted: one of tooth_only, uncoupled, coupled")),
+])
+def test_bad_override_exits_2(capsys, override, fragments):
+    expect_error(capsys, "describe", "--set", override, fragments=fragments)
+
+
+def test_missing_config_file_exits_2(capsys, tmp_path):
+    expect_error(capsys, "describe", "--config", str(tmp_path / "nope.yaml"), fragments=("config file not found",))
+
+
+# ---------------------------------------------------------------------------------------------- run
+def test_run_json_and_npz(capsys, tmp_path):
+    out_path = tmp_path / "sub" / "x.npz"
+    code, out, err = run_cli(capsys, "run", "--speed-rpm", "3000", "--settle-periods", "10", "--mesh-periods", "20",
+                             "--json", "--out", str(out_path))
+    assert code == 0, err
+    s = json.loads(out)
+    assert s["speed_rpm"] == 3000.0 and s["case"] == "coupled" and s["fidelity"] == "fe"
+    assert s["real_time_factor"] > 0 and s["wall_s"] > 0
+    # run_for rounds each stretch to whole samples: 10 periods -> 174 samples, 20 -> 348 (f_mesh = 1150 Hz)
+    fs, fm = 20000.0, 23 * 3000 / 60
+    n_settle, n_rec = round(10 / fm * fs), round(20 / fm * fs)
+    assert s["simulated_s"] == pytest.approx((n_settle + n_rec) / fs, rel=1e-12)
+    # Poincare points: crossings inside the recorded stretch; 20 here, mesh_periods +- 1 in general
+    assert s["poincare_points"] == 20
+    assert 0.0 <= s["tooth_separation_fraction"] <= 1.0
+    assert s["out"] == str(out_path)
+    with np.load(out_path) as z:
+        assert set(z.files) >= {"time", "data", "channels", "units", "strobe_time", "strobe_data"}
+        assert z["data"].shape == (n_rec, sg.N_CHANNELS)
+        assert z["time"].shape == (n_rec,)
+        assert tuple(z["channels"].tolist()) == sg.CHANNEL_NAMES
+        assert tuple(z["units"].tolist()) == tuple(c.unit for c in sg.CHANNELS)
+        np.testing.assert_allclose(np.diff(z["time"]), 1 / fs, rtol=1e-9)
+        assert z["time"][0] == pytest.approx(n_settle / fs, rel=1e-12)
+        assert z["strobe_time"].shape == (20,)
+        assert z["strobe_data"].shape == (20, sg.N_CHANNELS)
+        assert np.all(np.isfinite(z["data"])) and np.all(np.isfinite(z["strobe_data"]))
+        # strobes at whole mesh periods inside the recorded stretch
+        k = z["strobe_time"] * fm
+        np.testing.assert_allclose(k, np.round(k), atol=1e-6)
+        assert z["time"][0] < z["strobe_time"][0] and z["strobe_time"][-1] <= z["time"][-1] + 1 / fs
+        dte = z["data"][:, sg.CHANNEL_INDEX["dte"]]
+        assert s["dte_mean_m"] == pytest.approx(float(dte.mean()), rel=1e-12)
+        assert s["dte_peak_to_peak_m"] == pytest.approx(float(np.ptp(dte)), rel=1e-12)
+
+
+def test_run_text_lumped(capsys):
+    code, out, err = run_cli(capsys, "run", "--set", "model.fidelity=lumped", "--speed-rpm", "500",
+                             "--settle-periods", "5", "--mesh-periods", "10")
+    assert code == 0, err
+    values = dict(ln.split(": ", 1) for ln in out.splitlines() if ": " in ln)
+    assert values["fidelity"] == "lumped"
+    assert float(values["real_time_factor"]) > 0
+    assert abs(int(values["poincare_points"]) - 10) <= 1
+
+
+@pytest.mark.parametrize("argv, fragments", [
+    (("--speed-rpm", "1e9"), ("speed_rpm", "accepted: [0, 10000] r/min")),
+    (("--speed-rpm", "-5"), ("speed_rpm", "accepted: [0, 10000] r/min")),
+    (("--speed-rpm", "nan"), ("speed_rpm", "accepted: [0, 10000] r/min")),
+    (("--mesh-periods", "0"), ("--mesh-periods", "accepted: a finite number >= 1")),
+    (("--mesh-periods", "inf"), ("--mesh-periods", "accepted: a finite number >= 1")),
+    (("--settle-periods", "-1"), ("--settle-periods", "accepted: a finite number >= 0")),
+])
+def test_run_rejects_bad_arguments(capsys, tmp_path, argv, fragments):
+    out_path = tmp_path / "never.npz"
+    expect_error(capsys, "run", *argv, "--out", str(out_path), fragments=fragments)
+    assert not out_path.exists()
+
+
+def test_argparse_errors_exit_2(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["run", "--speed-rpm", "fast"])
+    assert info.value.code == 2
+    assert "invalid float value" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as info:
+        main([])
+    assert info.value.code == 2
+
+
+# ----------------------------------------------------------------------------------- console script
+def test_console_script_version():
+    exe = shutil.which("gearbox-sim") or str(Path(sys.executable).parent / "gearbox-sim")
+    assert Path(exe).exists(), "console script gearbox-sim is not installed"
+    r = subprocess.run([exe, "--version"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == __version__

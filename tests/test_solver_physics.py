@@ -1,0 +1,184 @@
+"""The fast kernel against independent references: the harmonic steady state of the linear limit, energy
+conservation without damping, the scipy reference on the full unreduced matrices, and step refinement."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gearbox_sim_node.model.assembly import GearboxModel
+from gearbox_sim_node.model.config import load_config
+from gearbox_sim_node.model.mesh import dead_zone
+from gearbox_sim_node.solver.forces import Y_A, Y_B, Y_BEARING, Y_C
+from gearbox_sim_node.solver.reference import ReferenceIntegrator
+from gearbox_sim_node.solver.stream import Simulator
+
+LINEAR = ["model.case=tooth_only", "mesh.half_backlash=0", "mesh.stiffness_amplitude=0"]
+UNDAMPED = ["shafts.rayleigh_damping_ratio=0", "mesh.damping_ratio=0", "bearings.damping=0"]
+
+
+@pytest.fixture(scope="module")
+def linear_model():
+    return GearboxModel(load_config(overrides=LINEAR))
+
+
+def _harmonic_dte(model, speed_rpm, shapes=None):
+    """Complex DTE amplitude (phasor of sin) of the linear limit under the transmission error, from
+    (K - w^2 M + i w C_total) q = V0 (k + i w c) e_m on the full matrices, or on the given modes."""
+    w = 2 * math.pi * model.geometry.mesh_frequency_hz(speed_rpm)
+    v0, g = model.mesh.nominal_direction, model.gear_dofs
+    k, c, em = model.mesh.stiffness_mean, model.mesh.damping, model.mesh.te_amplitude
+    F = np.zeros(model.n_dof, complex)
+    F[g] = v0 * (k + 1j * w * c) * em
+    H = model.K - w * w * model.M + 1j * w * (model.C + model.C_dampers)
+    if shapes is None:
+        q = np.linalg.solve(H, F)
+    else:
+        q = shapes @ np.linalg.solve(shapes.T @ H @ shapes, shapes.T @ F)
+    return v0 @ q[g] - em * np.exp(1j * model.mesh.te_phase), w
+
+
+def _fitted_dte(sim, w, mesh_periods=20):
+    n = int(round(mesh_periods * sim.sample_rate_hz * 2 * math.pi / w))
+    chunk = sim.run(n)
+    t, d = chunk.time, chunk.channel("dte")
+    A = np.column_stack([np.ones_like(t), np.sin(w * t), np.cos(w * t)])
+    coef, *_ = np.linalg.lstsq(A, d, rcond=None)
+    residual = np.std(d - A @ coef)
+    return coef[1] + 1j * coef[2], coef[0], residual
+
+
+@pytest.mark.parametrize("speed_rpm", [2000.0, 6000.0, 9000.0])
+def test_linear_limit_matches_harmonic_steady_state(linear_model, speed_rpm):
+    model = linear_model
+    te = model.mesh.te_amplitude
+    step_errors = []
+    for substeps in (10, 40):
+        sim = Simulator(model, speed_rpm=speed_rpm, cutoff_hz=20000.0, substeps=substeps)
+        exact_modal, w = _harmonic_dte(model, speed_rpm, sim.basis.shapes)
+        sim.run_for(0.3)  # transients decay (2 % damping at the lowest modes)
+        fitted, mean, residual = _fitted_dte(sim, w)
+        step_errors.append(abs(fitted - exact_modal))
+    exact_full, _ = _harmonic_dte(model, speed_rpm)
+    # Same retained modes: only the time discretisation differs, second order in the step.
+    assert step_errors[1] < 5e-4 * te
+    assert step_errors[0] / step_errors[1] > 10.0
+    # Full matrices: the modal truncation at 20 kHz costs under 1.5 % of the DTE amplitude.
+    assert abs(fitted - exact_full) < 0.015 * abs(exact_full)
+    # A pure harmonic about the static deflection F / k.
+    assert residual < 1e-6 * abs(exact_full)
+    assert mean == pytest.approx(model.static_mesh_force / model.mesh.stiffness_mean, rel=2e-4)
+
+
+def test_linear_limit_truncation_error_shrinks_with_cutoff(linear_model):
+    speed = 6000.0
+    errors = []
+    for cutoff in (6000.0, 20000.0, 80000.0):
+        sim = Simulator(linear_model, speed_rpm=speed, cutoff_hz=cutoff, substeps=40)
+        exact_full, w = _harmonic_dte(linear_model, speed)
+        sim.run_for(0.3)
+        fitted, _, _ = _fitted_dte(sim, w)
+        errors.append(abs(fitted - exact_full) / abs(exact_full))
+    assert errors[0] > errors[1] > errors[2]
+    assert errors[2] < 2e-3
+
+
+def _energy(sim, model, clearance):
+    """Total mechanical energy of the undamped, unforced reduced model (J): modal kinetic and linear strain
+    energy, with the mesh and bearing springs replaced by their dead-zone versions."""
+    w2 = (2 * math.pi * sim.basis.frequencies_hz) ** 2
+    y = sim.rows @ sim.eta
+    k_mesh, b0 = model.mesh.stiffness_mean, model.mesh.half_backlash
+    w_mesh = np.array([sim.law.mp[6], sim.law.mp[7], 1.0])  # cos(phi0), sin(phi0), 1 (P_COS_PHI0, P_SIN_PHI0)
+    z_mesh = w_mesh @ y[[Y_A, Y_B, Y_C]]
+    kb = np.tile(model.bearing.translational_stiffness, 4)
+    xb = y[Y_BEARING:]
+    energy = 0.5 * sim.eta_dot @ sim.eta_dot + 0.5 * np.sum(w2 * sim.eta ** 2)
+    energy += 0.5 * k_mesh * (dead_zone(z_mesh, b0) ** 2 - z_mesh ** 2)
+    energy += 0.5 * np.sum(kb * (np.array([dead_zone(x, c) for x, c in zip(xb, clearance)]) ** 2 - xb ** 2))
+    return energy
+
+
+def _kicked(model, substeps):
+    sim = Simulator(model, speed_rpm=0.0, substeps=substeps)
+    sim.reset(initial="zero")
+    rng = np.random.default_rng(7)
+    # Kick the modes a mesh excitation reaches (below 6 kHz), the way the transmission error does.
+    sim.eta_dot[:] = rng.normal(size=sim.basis.n_modes) * (sim.basis.frequencies_hz < 6000.0)
+    sim.eta_dot *= 0.5 / np.linalg.norm(sim.rows[[Y_A, Y_B, Y_C]] @ sim.eta_dot)  # ~0.5 m/s at the mesh
+    return sim
+
+
+def test_linear_undamped_energy_is_conserved_to_round_off():
+    model = GearboxModel(load_config(overrides=LINEAR + UNDAMPED + ["mesh.te_amplitude=0", "load.input_torque=0"]))
+    sim = _kicked(model, substeps=5)
+    e0 = _energy(sim, model, np.zeros(12))
+    for _ in range(50):
+        sim.run(40)
+        assert _energy(sim, model, np.zeros(12)) == pytest.approx(e0, rel=1e-10)
+
+
+@pytest.mark.parametrize("case", ["tooth_only", "uncoupled"])
+def test_undamped_impacting_energy_is_conserved(case):
+    """With backlash and clearances active (violent impacts: ~0.5 m/s at the mesh), no damping and no forcing,
+    the energy error is a few per cent at a 5 us step and shrinks under step refinement."""
+    model = GearboxModel(load_config(overrides=[f"model.case={case}"] + UNDAMPED
+                                     + ["mesh.te_amplitude=0", "load.input_torque=0", "mesh.stiffness_amplitude=0"]))
+    clearance = np.zeros(12) if case == "tooth_only" else np.tile(model.bearing.translational_clearance, 4)
+    drifts = []
+    for substeps in (10, 40):
+        sim = _kicked(model, substeps)
+        e0 = _energy(sim, model, clearance)
+        worst, separated = 0.0, 0
+        for _ in range(100):
+            chunk = sim.run(20)
+            separated += int(np.sum(chunk.channel("contact_state") == 0))
+            worst = max(worst, abs(_energy(sim, model, clearance) / e0 - 1.0))
+        assert separated > 100  # the backlash is really crossed
+        drifts.append(worst)
+    # Measured: tooth_only 0.6 % / 0.06 %, uncoupled 4.9 % / 0.16 % (impacts at the bearings too). The error
+    # is made at the contact transitions inside a step; it falls at least fourfold per fourfold refinement.
+    assert drifts[0] < 6e-2, drifts
+    assert drifts[1] < 5e-3, drifts
+    assert drifts[1] < drifts[0] / 4, drifts
+
+
+@pytest.mark.parametrize("case", ["tooth_only", "uncoupled", "coupled"])
+def test_fast_kernel_converges_to_scipy_reference(case):
+    """Poincare points of the fast kernel approach those of solve_ivp on the full unreduced matrices as the
+    modal cutoff rises (3000 r/min, 30 N m: a periodic regime with tooth or bearing separation)."""
+    model = GearboxModel(load_config(overrides=[f"model.case={case}", "load.input_torque=30"]))
+    speed, periods = 3000.0, 10
+    ref = ReferenceIntegrator(model).run(speed, periods, rtol=1e-7, atol=1e-13)
+    truth = ref.strobe("dte")
+    errors, scale = [], None
+    for cutoff in (4000.0, 8000.0, 12000.0, 40000.0):
+        sim = Simulator(model, speed_rpm=speed, cutoff_hz=cutoff, substeps=20)
+        chunk = sim.run_mesh_periods(periods + 0.5)
+        assert np.allclose(chunk.strobe_time[:periods], ref.strobe_time, rtol=1e-9)
+        errors.append(np.max(np.abs(chunk.strobe("dte")[:periods] - truth)))
+        scale = np.ptp(chunk.channel("dte"))
+    assert errors[0] > errors[1] > errors[2] > errors[3], errors
+    # At 40 kHz the difference is at the level of the two integrators' own errors (a few nm).
+    assert errors[3] < 2e-3 * scale, (errors, scale)
+
+
+def test_implicit_contact_springs_beat_the_explicit_scheme():
+    """Treating the springs that the force law cancels (separated mesh, bearing in clearance) implicitly makes
+    the default step several times more accurate in an impacting periodic regime; both schemes converge to the
+    same solution."""
+    model = GearboxModel(load_config(overrides=["model.case=uncoupled", "load.input_torque=30"]))
+
+    def strobes(substeps, implicit):
+        sim = Simulator(model, speed_rpm=3000.0, substeps=substeps, implicit_contacts=implicit)
+        chunk = sim.run_mesh_periods(300)
+        assert np.mean(chunk.channel("contact_state")[-2000:] == 0) > 0.1  # the teeth do separate
+        return chunk.strobe("dte")[-46:]
+
+    fine = strobes(64, True)
+    assert np.max(np.abs(strobes(64, False) - fine)) < 1e-3 * np.ptp(fine) + 2e-9
+    err_implicit = np.max(np.abs(strobes(5, True) - fine))
+    err_explicit = np.max(np.abs(strobes(5, False) - fine))
+    assert err_implicit < err_explicit / 3, (err_implicit, err_explicit)
