@@ -311,11 +311,13 @@ def test_bound_crossed_mid_run_reports_its_time(static_projection_max):
     e = info.value
     msg = str(e)
     assert e.time > sim.sample_period * 0.5
-    assert e.time / sim.sample_period == pytest.approx(round(e.time / sim.sample_period), abs=1e-6)
+    # Checked at every integration step: the time is a whole number of steps.
+    assert e.time / sim.step == pytest.approx(round(e.time / sim.step), abs=1e-6)
     assert f"t = {e.time:.6f} s" in msg
     assert e.where in PROJECTION_LABELS and ("bearing" in e.where or "mesh" in e.where)
     assert "exceeded" in msg and f"{bound:g}" in msg
-    assert sim.time == sim.sample_period  # the failed chunk was not counted
+    assert sim.time == sim.sample_period  # the failed chunk was not counted...
+    assert np.isfinite(sim.eta).all()  # ...and the state is the one from before it
 
 
 @pytest.mark.parametrize("which", ["eta", "eta_dot"])
@@ -332,10 +334,6 @@ def test_nan_in_state_is_detected(sim, which):
     assert_finite(sim.run(20))
 
 
-@pytest.mark.xfail(strict=True, raises=ZeroDivisionError,
-                   reason="BUG: in the coupled case an infinite (or |y| > ~1e154) state makes nonlinear_forces "
-                          "divide by cos(alpha) = rb_sum/centre = 0 (sa/ca) before _check runs, so the numba kernel "
-                          "raises ZeroDivisionError instead of SimulationDiverged('... non-finite')")
 @pytest.mark.parametrize("value", [np.inf, 1e200])
 def test_infinite_state_is_reported_as_divergence(sim, value):
     assert_finite(sim.run(3))
@@ -344,12 +342,14 @@ def test_infinite_state_is_reported_as_divergence(sim, value):
         sim.run(5)
 
 
-@pytest.mark.xfail(strict=True,
-                   reason="BUG (minor, needs a huge solver.max_displacement): the kernel checks only the "
-                          "projections y, y' against the bound, not the written row, so an overflowing force "
-                          "(mesh_force = inf) is returned from a run that reports success")
+def test_absurd_divergence_bound_is_refused():
+    """The bound on the nonlinear DOFs is capped (1 m), so a run cannot pass off an overflowing force as fine."""
+    with pytest.raises(ConfigError, match=r"solver.max_displacement.*accepted"):
+        load_config(overrides=["solver.max_displacement=1e300"])
+
+
 def test_successful_run_never_returns_non_finite_data():
-    sim = Simulator(load_config(overrides=["solver.max_displacement=1e300", "model.case=uncoupled"]),
+    sim = Simulator(load_config(overrides=["solver.max_displacement=1.0", "model.case=uncoupled"]),
                     speed_rpm=SPEED)
     assert_finite(sim.run(10))
     sim.eta *= 1e303  # |y| ~ 1e299: finite and inside the bound, but k_m * y overflows
@@ -423,10 +423,6 @@ def test_lumped_speed_ramp(lumped):
         s.run(10, speed_end_rpm=float("nan"))
 
 
-@pytest.mark.xfail(strict=True,
-                   reason="BUG: LumpedStream time-stamps sample k at t0 + (k+1)/fs (end of its interval; first "
-                          "sample after reset at 5e-5 s, speed ramp starts at s0 + one increment) while Simulator "
-                          "stamps it at t0 + k/fs (start); the two fidelities disagree by one sample")
 def test_lumped_uses_the_same_sample_time_convention(lumped):
     s = lumped
     s.reset()

@@ -152,7 +152,8 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "sample_rate_hz": Param("float", "Hz", "output sample rate (simulated time)", low=1000.0, high=1e7),
         "substeps": Param("int", "", "integration steps per output sample", low=1, high=1000),
         "modal_cutoff_hz": _pos("Hz", "highest retained linear mode frequency"),
-        "max_displacement": _pos("m", "bound on nonlinear DOFs beyond which the run is declared diverged"),
+        "max_displacement": _pos("m", "bound on nonlinear DOFs beyond which the run is declared diverged",
+                                 high=1.0),
     },
 }
 

@@ -154,14 +154,14 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
         speed = speed_start_rpm + (speed_end_rpm - speed_start_rpm) * (k + 0.5) / n_steps
         omega_m = TWO_PI * pinion_teeth * speed / 60.0
         _project(rows, eta, eta_dot, y, yd)
+        bad, status = _check(y, yd, bound)
+        if bad >= 0:
+            clock[0] = t
+            clock[1] = phase
+            clock[3] = n_strobe
+            return status, bad, t
         nonlinear_forces(y, yd, phase, omega_m, mp, table, bk, bc, bcl, Q, diag)
         if k % substeps == 0:
-            bad, status = _check(y, yd, bound)
-            if bad >= 0:
-                clock[0] = t
-                clock[1] = phase
-                clock[3] = n_strobe
-                return status, bad, t
             _torsion(trows, eta, tors)
             write_channels(y, tors, diag, speed, phase, out[k // substeps])
         # Split the remainder: the springs it cancels (kappa z rho) go implicit, the rest stays explicit.
@@ -279,8 +279,13 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
             new_phase -= TWO_PI
         phase = new_phase
     t = t_start + n_steps * step
-    clock[0] = t
     clock[1] = phase
     clock[2] = 1.0
     clock[3] = n_strobe
+    # The state handed to the next call must be sane too (a strobe row of the last step came from it).
+    _project(rows, eta, eta_dot, y, yd)
+    bad, status = _check(y, yd, bound)
+    if bad >= 0:
+        return status, bad, t
+    clock[0] = t
     return STATUS_OK, -1, t

@@ -14,6 +14,7 @@ import numpy as np
 from .. import signals as sg
 from ..model.assembly import GearboxModel
 from ..model.config import ConfigError
+from ..model.mesh import dead_zone
 from . import kernel
 from .forces import N_PROJ, P_COS_PHI0, P_SIN_PHI0, Y_A, Y_BEARING, Y_C, ForceLaw
 
@@ -144,6 +145,7 @@ class Simulator:
         strobes = np.empty((capacity, 1 + sg.N_CHANNELS))
         t0 = self.time
         self.clock[0] = t0
+        saved = self.get_state()
         law = self.law
         status, where, t_fail = kernel.run_chunk(
             n_samples, self.substeps, self.step, float(self.pinion_teeth), start, end,
@@ -152,6 +154,7 @@ class Simulator:
             self.basis.static_modal_force, law.mp, law.table, law.bk, law.bc, law.bcl, self.bound,
             out, strobes)
         if status != kernel.STATUS_OK:
+            self.set_state(saved)  # the failed chunk is discarded
             raise self._diverged(status, where, t_fail)
         self._speed = end
         self.samples_done += n_samples
@@ -226,6 +229,20 @@ class LumpedStream:
         self._sim.reset(state=self._initial_state)
         self.samples_done = 0
 
+    def _row(self, x: float, v: float, phase: float, speed_rpm: float) -> np.ndarray:
+        """One output row from the 1-DOF state (the lumped model's own force law)."""
+        p = self.params
+        row = np.zeros(sg.N_CHANNELS)
+        k = float(p.mesh_stiffness(phase))
+        f = dead_zone(x, p.half_backlash)
+        row[sg.COL_DTE], row[sg.COL_DTE_RATE] = x, v
+        row[sg.COL_MESH_STIFFNESS] = k
+        row[sg.COL_MESH_FORCE] = k * f + p.mesh_damping * v
+        row[sg.COL_CONTACT_STATE] = np.sign(f)
+        row[sg.COL_MESH_PHASE] = phase
+        row[sg.COL_SPEED] = speed_rpm
+        return row
+
     def run(self, n_samples: int, speed_end_rpm: float | None = None) -> Chunk:
         n_samples = int(n_samples)
         if n_samples < 1:
@@ -233,22 +250,31 @@ class LumpedStream:
         start = self._speed
         end = start if speed_end_rpm is None else self._check_speed(speed_end_rpm)
         f_mesh = self.model.geometry.mesh_frequency_hz
+        t0 = self.time
+        first = self._row(*self._sim.state, self._sim.mesh_phase, start)
         try:
             r = self._sim.run_chunk(n_samples, f_mesh(start), f_mesh(end))
         except RuntimeError as exc:
             raise SimulationDiverged(self._sim.time, "lumped transmission error", str(exc)) from None
+        # The lumped integrator reports the state at the END of each sample interval; shift by one so that a
+        # row is the state at the start of its interval, as for the FE simulator.
         data = np.zeros((n_samples, sg.N_CHANNELS))
         for name in ("dte", "dte_rate", "mesh_stiffness", "mesh_force", "contact_state", "mesh_phase"):
-            data[:, sg.CHANNEL_INDEX[name]] = r[name]
+            data[1:, sg.CHANNEL_INDEX[name]] = r[name][:-1]
+        data[1:, sg.COL_SPEED] = r["mesh_frequency_hz"][:-1] * 60.0 / self.model.geometry.pinion_teeth
+        data[0] = first
         data[:, sg.COL_BACKLASH] = 2.0 * self.params.half_backlash
         data[:, sg.COL_CENTRE_DISTANCE] = self.model.mesh.centre_distance
-        data[:, sg.COL_SPEED] = r["mesh_frequency_hz"] * 60.0 / self.model.geometry.pinion_teeth
         strobes = np.zeros((len(r["strobe_time"]), sg.N_CHANNELS))
         strobes[:, sg.COL_DTE] = r["strobe_state"][:, 0]
         strobes[:, sg.COL_DTE_RATE] = r["strobe_state"][:, 1]
+        strobes[:, sg.COL_SPEED] = np.interp(r["strobe_time"], r["time"], data[:, sg.COL_SPEED]) \
+            if len(r["strobe_time"]) else 0.0
+        strobes[:, sg.COL_BACKLASH] = 2.0 * self.params.half_backlash
+        strobes[:, sg.COL_CENTRE_DISTANCE] = self.model.mesh.centre_distance
         self._speed = end
         self.samples_done += n_samples
-        return Chunk(r["time"], data, r["strobe_time"], strobes)
+        return Chunk(t0 + self.sample_period * np.arange(n_samples), data, r["strobe_time"], strobes)
 
 
 def make_simulator(cfg: dict, **kwargs) -> Simulator | LumpedStream:
