@@ -168,13 +168,13 @@ def nonlinear_forces(y, yd, mesh_phase, mesh_omega, mp, table, bk, bc, bcl, Q, d
     Q[Y_DX] = 0.0
     Q[Y_DY] = 0.0
     # Eq. 20-21: bearing clearances (zero in the tooth-only case), damping while in contact.
+    # The remainder is -k f(x) - c x' [contact] + k x = k clip(x, -b, b) - c x' [contact], written branch-free.
     for j in range(12):
         x = y[Y_BEARING + j]
-        fx = dead_zone(x, bcl[j])
-        if fx != 0.0:
-            Q[Y_BEARING + j] = -bk[j] * fx - bc[j] * yd[Y_BEARING + j] + bk[j] * x
-        else:
-            Q[Y_BEARING + j] = bk[j] * x
+        cl = bcl[j]
+        inside = min(max(x, -cl), cl)
+        contact = 1.0 if abs(x) > cl else 0.0
+        Q[Y_BEARING + j] = bk[j] * inside - contact * bc[j] * yd[Y_BEARING + j]
     diag[D_DELTA] = delta
     diag[D_DELTA_RATE] = delta_rate
     diag[D_FORCE] = force
