@@ -21,18 +21,27 @@ import time
 
 import numpy as np
 
+from .blas import one_blas_thread
 from .model.assembly import GearboxModel
 from .model.config import apply_overrides, validate
 from .solver.reference import ReferenceIntegrator
 from .solver.stream import Simulator
 
-RTF_SECONDS = 1.0
+RTF_SECONDS = 2.0
+RTF_WINDOWS = 10
 ACCURACY_SECONDS = 0.0066
 TRUTH_RTOL = 1e-8
 CANDIDATE_RTOLS = (1e-3, 1e-4, 1e-5, 1e-6)
 
 
 def run_bench(cfg: dict, speeds_rpm, quick: bool = False, log=None) -> list[dict]:
+    """Rows of the benchmark (see the module docstring). BLAS is held to one thread, so that both paths run on
+    one core."""
+    with one_blas_thread():
+        return _run_bench(cfg, speeds_rpm, quick, log)
+
+
+def _run_bench(cfg: dict, speeds_rpm, quick: bool, log) -> list[dict]:
     if cfg["model"]["fidelity"] != "fe":
         cfg = validate(apply_overrides(cfg, ["model.fidelity=fe"]))
     model = GearboxModel(cfg)
@@ -44,10 +53,15 @@ def run_bench(cfg: dict, speeds_rpm, quick: bool = False, log=None) -> list[dict
         sim = Simulator(model, speed_rpm=speed)
         sim.run(10)  # warm-up: numba compilation / cache load
         sim.reset()
-        start = time.perf_counter()
-        sim.run_for(rtf_seconds)
-        kernel_wall = time.perf_counter() - start
-        rtf = sim.time / kernel_wall
+        # The machines are noisy: time RTF_WINDOWS consecutive windows and report the median and the best.
+        walls = []
+        for _ in range(RTF_WINDOWS):
+            start = time.perf_counter()
+            sim.run_for(rtf_seconds / RTF_WINDOWS)
+            walls.append(time.perf_counter() - start)
+        window = rtf_seconds / RTF_WINDOWS
+        rtf = window / float(np.median(walls))
+        rtf_best = window / min(walls)
 
         f_mesh = model.geometry.mesh_frequency_hz(speed)
         n = max(4, int(round(ACCURACY_SECONDS * f_mesh)))
@@ -74,7 +88,7 @@ def run_bench(cfg: dict, speeds_rpm, quick: bool = False, log=None) -> list[dict
         scipy_per_sim_s = chosen["wall_s"] / sim_seconds
         kernel_per_sim_s = 1.0 / rtf
         row = {
-            "case": model.case, "speed_rpm": speed, "real_time_factor": rtf,
+            "case": model.case, "speed_rpm": speed, "real_time_factor": rtf, "real_time_factor_best": rtf_best,
             "speedup_vs_scipy": scipy_per_sim_s / kernel_per_sim_s,
             "kernel_poincare_error_m": kernel_error, "dte_peak_to_peak_m": scale,
             "kernel_relative_error": kernel_error / scale if scale > 0 else math.nan,
@@ -86,7 +100,7 @@ def run_bench(cfg: dict, speeds_rpm, quick: bool = False, log=None) -> list[dict
         }
         rows.append(row)
         if log:
-            log(f"{model.case:>10s} {speed:7.0f} r/min: real-time factor {rtf:7.1f}, "
+            log(f"{model.case:>10s} {speed:7.0f} r/min: real-time factor {rtf:7.1f} (best window {rtf_best:.1f}), "
                 f"speed-up vs scipy {row['speedup_vs_scipy']:9.0f}x "
                 f"(kernel Poincare error {kernel_error * 1e9:.2f} nm = {row['kernel_relative_error'] * 100:.2f} % "
                 f"of DTE p-p; scipy rtol {chosen['rtol']:g} {'matches' if matched else 'does NOT match'} "

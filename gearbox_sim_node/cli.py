@@ -158,6 +158,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quick", action="store_true", help="shorter runs (less precise figures)")
 
     args = parser.parse_args(argv)
+    from .blas import one_blas_thread
+
+    with one_blas_thread():
+        return _dispatch(args)
+
+
+def _dispatch(args) -> int:
     try:
         cfg = _config(args)
         if args.command == "describe":

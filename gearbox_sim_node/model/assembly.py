@@ -18,6 +18,7 @@ from functools import cached_property
 import numpy as np
 import scipy.linalg
 
+from ..blas import one_blas_thread
 from ..signals import BEARING_NAMES
 from . import tvms
 from .bearing import BearingElement
@@ -93,7 +94,8 @@ class GearboxModel:
                                        self.geometry.contact_ratio_face),
         )
         self.input_torque = cfg["load"]["input_torque"]
-        self._assemble()
+        with one_blas_thread():
+            self._assemble()
 
     @classmethod
     def from_config(cls, cfg: dict) -> "GearboxModel":
@@ -186,7 +188,8 @@ class GearboxModel:
 
     def _eig(self):
         if not hasattr(self, "_eig_cache"):
-            w, v = scipy.linalg.eigh(self.K, self.M)
+            with one_blas_thread():
+                w, v = scipy.linalg.eigh(self.K, self.M)
             self._eig_cache = (np.clip(w, 0.0, None), v)
         return self._eig_cache
 
@@ -220,6 +223,10 @@ class GearboxModel:
 
     # -- statics --------------------------------------------------------------------------------------------
     def static_equilibrium(self, max_iterations: int = 200, tolerance: float = 1e-7) -> np.ndarray:
+        with one_blas_thread():
+            return self._static_equilibrium(max_iterations, tolerance)
+
+    def _static_equilibrium(self, max_iterations: int, tolerance: float) -> np.ndarray:
         """Static deflection (m, rad) under the input and load torques, with the mesh and bearing dead zones at
         the nominal geometry (no transmission error, mean stiffness).
 

@@ -17,6 +17,7 @@ import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from .. import signals as sg
+from ..blas import one_blas_thread
 from ..model.assembly import GearboxModel
 from .forces import ForceLaw, write_channels
 
@@ -84,11 +85,15 @@ class ReferenceIntegrator:
             return self.rhs(t, z, omega_m)
 
         start = _time.perf_counter()
-        # max_step keeps the integrator from stepping over a whole contact event.
-        sol = solve_ivp(fun, (0.0, t_eval[-1]), z0, method=method, t_eval=t_eval, rtol=rtol, atol=atol,
-                        jac=self.jac, max_step=period / 8)
+        with one_blas_thread():
+            sol = self._solve(fun, t_eval, z0, method, rtol, atol, period)
         wall = _time.perf_counter() - start
         if not sol.success:
             raise RuntimeError(f"reference integration failed: {sol.message}")
         rows = np.array([self.channels(sol.y[:, i], sol.t[i], omega_m, speed_rpm) for i in range(sol.t.size)])
         return ReferenceResult(sol.t, rows, counter[0], wall, sol.y[:, -1].copy())
+
+    def _solve(self, fun, t_eval, z0, method, rtol, atol, period):
+        # max_step keeps the integrator from stepping over a whole contact event.
+        return solve_ivp(fun, (0.0, t_eval[-1]), z0, method=method, t_eval=t_eval, rtol=rtol, atol=atol,
+                         jac=self.jac, max_step=period / 8)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import signals as sg
+from ..blas import one_blas_thread
 from ..model.assembly import GearboxModel
 from ..model.config import ConfigError
 from ..model.mesh import dead_zone
@@ -54,7 +55,11 @@ class Chunk:
 class Simulator:
     """Fast FE simulation of a :class:`GearboxModel` (or a config dict) by modal reduction."""
 
-    def __init__(self, model: GearboxModel | dict, speed_rpm: float | None = None, cutoff_hz: float | None = None,
+    def __init__(self, *args, **kwargs):
+        with one_blas_thread():
+            self._build(*args, **kwargs)
+
+    def _build(self, model: GearboxModel | dict, speed_rpm: float | None = None, cutoff_hz: float | None = None,
                  sample_rate_hz: float | None = None, substeps: int | None = None, implicit_contacts: bool = True):
         self.model = model if isinstance(model, GearboxModel) else GearboxModel(model)
         self.implicit_contacts = bool(implicit_contacts)
@@ -84,6 +89,10 @@ class Simulator:
     # -- state ------------------------------------------------------------------------------------------------
     def reset(self, initial: str = "static") -> None:
         """Back to t = 0 from the static equilibrium ('static') or from rest at zero deflection ('zero')."""
+        with one_blas_thread():
+            self._reset(initial)
+
+    def _reset(self, initial: str) -> None:
         nm = self.basis.n_modes
         self.eta = np.zeros(nm)
         self.eta_dot = np.zeros(nm)
