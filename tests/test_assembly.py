@@ -632,3 +632,19 @@ def test_describe_mode_reports_kind():
     shape = np.zeros(model.n_dof)
     shape[[model.dof(1, k, "theta_z") for k in range(model.nodes_per_shaft)]] = 1.0
     assert model.describe_mode(shape).startswith("torsion 100% (shaft1 0%, shaft2 100%)")
+
+
+def test_rolling_mode_is_found_by_deflation_even_for_stiff_light_configs():
+    """The rolling mode is built analytically and deflated, not picked by a frequency threshold: a very stiff,
+    light configuration (which once pushed its round-off eigenvalue to 15-20 Hz) still has exactly one, with
+    K r = 0, and every flexible mode M-orthogonal to it."""
+    cfg = load_config(overrides=["shafts.young_modulus=2.09e15", "shafts.density=1.0",
+                                 "bearings.radial_stiffness=1e13", "bearings.axial_stiffness=1e13"])
+    model = GearboxModel(cfg)
+    r = model.rigid_modes()
+    assert r.shape == (model.n_dof, 1)
+    assert np.linalg.norm(model.K @ r[:, 0]) <= 1e-9 * np.linalg.norm(model.K) * np.linalg.norm(r)
+    shapes = model.mode_shapes()
+    assert shapes.shape[1] == model.n_dof - 1
+    assert np.max(np.abs(shapes.T @ model.M @ r[:, 0])) < 1e-9
+    assert model.natural_frequencies()[0] > 1.0

@@ -28,7 +28,6 @@ from .shaft import ShaftSection, assemble_uniform_shaft
 
 DOF_NAMES = ("x", "y", "z", "theta_x", "theta_y", "theta_z")
 CASE_CODES = {"tooth_only": 0, "uncoupled": 1, "coupled": 2}
-RIGID_MODE_HZ = 1.0  # modes below this are the free rolling of the gear pair (no torsional restraint)
 
 
 @dataclass(frozen=True)
@@ -178,36 +177,51 @@ class GearboxModel:
         # global frame for drive = +1 (the mesh turns the wheel about -z).
         self.P0[self.dof(1, self.gear_node, "theta_z")] = drive * self.input_torque * self.mesh.rb2 / self.mesh.rb1
 
-        w, _ = self._eig()
-        flexible = w[w > (2 * math.pi * RIGID_MODE_HZ) ** 2]
-        w1, w2 = math.sqrt(flexible[0]), math.sqrt(flexible[1])
+        w, _, _ = self._eig()
+        w1, w2 = math.sqrt(w[0]), math.sqrt(w[1])
         zeta = self.config["shafts"]["rayleigh_damping_ratio"]
         self.rayleigh_alpha = 2.0 * zeta * w1 * w2 / (w1 + w2)
         self.rayleigh_beta = 2.0 * zeta / (w1 + w2)
         self.C = self.rayleigh_alpha * M + self.rayleigh_beta * self.K
 
+    def rolling_mode(self) -> np.ndarray:
+        """The free rolling of the pair, built analytically and mass-normalised: every node of the pinion shaft
+        turns by rb2, every node of the wheel shaft by -rb1, so rb1 theta_1 + rb2 theta_2 = 0 at the mesh and
+        nothing deforms (K r = 0 exactly)."""
+        r = np.zeros(self.n_dof)
+        for node in range(self.nodes_per_shaft):
+            r[self.dof(0, node, "theta_z")] = self.mesh.rb2
+            r[self.dof(1, node, "theta_z")] = -self.mesh.rb1
+        return r / math.sqrt(r @ self.M @ r)
+
     def _eig(self):
+        """Flexible modes: eigenpairs of (K, M) on the M-orthogonal complement of the rolling mode (found by
+        deflation, not by a frequency threshold, so that stiff, light configurations cannot confuse them)."""
         if not hasattr(self, "_eig_cache"):
             with one_blas_thread():
-                w, v = scipy.linalg.eigh(self.K, self.M)
-            self._eig_cache = (np.clip(w, 0.0, None), v)
+                r = self.rolling_mode()
+                q, _ = np.linalg.qr((self.M @ r)[:, None], mode="complete")
+                basis = q[:, 1:]  # spans {x : r^T M x = 0}
+                w, psi = scipy.linalg.eigh(basis.T @ self.K @ basis, basis.T @ self.M @ basis)
+            self._eig_cache = (np.clip(w, 0.0, None), basis @ psi, r[:, None])
         return self._eig_cache
 
     # -- modes ----------------------------------------------------------------------------------------------
     def natural_frequencies(self, include_rigid: bool = False) -> np.ndarray:
-        """Undamped natural frequencies (Hz) of the linear part, ascending."""
-        w, _ = self._eig()
+        """Undamped natural frequencies (Hz) of the linear part, ascending (the rolling mode, at 0 Hz, first
+        if ``include_rigid``)."""
+        w, _, _ = self._eig()
         f = np.sqrt(w) / (2 * math.pi)
-        return f if include_rigid else f[f > RIGID_MODE_HZ]
+        return np.concatenate([[0.0], f]) if include_rigid else f
 
     def mode_shapes(self, include_rigid: bool = False) -> np.ndarray:
         """Mass-normalised mode shapes (columns), matching :meth:`natural_frequencies`."""
-        w, v = self._eig()
-        return v if include_rigid else v[:, np.sqrt(w) / (2 * math.pi) > RIGID_MODE_HZ]
+        _, v, r = self._eig()
+        return np.hstack([r, v]) if include_rigid else v
 
     def rigid_modes(self) -> np.ndarray:
-        w, v = self._eig()
-        return v[:, np.sqrt(w) / (2 * math.pi) <= RIGID_MODE_HZ]
+        """The rolling mode as a one-column matrix."""
+        return self._eig()[2]
 
     def describe_mode(self, shape: np.ndarray) -> str:
         """Dominant DOF type by kinetic-energy share: e.g. 'torsion (shaft1 62%, shaft2 30%)'."""
