@@ -56,6 +56,8 @@ import numba
 import numpy as np
 from scipy.optimize import brentq
 
+from .mesh import dead_zone
+
 __all__ = [
     "LumpedParameters",
     "LumpedSimulator",
@@ -287,20 +289,11 @@ def _waveform(theta, table):
 
 
 @numba.njit(cache=True, inline="always")
-def _deadzone(x, b):
-    if x >= b:
-        return x - b
-    if x <= -b:
-        return x + b
-    return 0.0
-
-
-@numba.njit(cache=True, inline="always")
 def _accel(x, v, theta, omega, omega_dot, inv_m, m_em, c, kmean, kamp, b, force, phi, table):
     k = kmean + kamp * _waveform(theta, table)
     arg = theta + phi
     te = m_em * (omega * omega * math.sin(arg) - omega_dot * math.cos(arg))
-    return (force + te - c * v - k * _deadzone(x, b)) * inv_m
+    return (force + te - c * v - k * dead_zone(x, b)) * inv_m
 
 
 @numba.njit(cache=True)
@@ -403,7 +396,7 @@ def _run_kernel(
         out_x[i] = x
         out_v[i] = v
         out_k[i] = k
-        out_f[i] = k * _deadzone(x, b) + c * v
+        out_f[i] = k * dead_zone(x, b) + c * v
         if x >= b:
             out_c[i] = 1
         elif x <= -b:

@@ -103,6 +103,18 @@ def _implicit_coordinates(y, mp, cphi0, sphi0, z):
 
 
 @njit(cache=True)
+def _implicit_force(act, n_act, kappa, z, irows, out):
+    """Modal force of the implicit springs: out = sum over the active c of kappa_c z_c rho_c."""
+    for i in range(out.shape[0]):
+        out[i] = 0.0
+    for a in range(n_act):
+        c = act[a]
+        kz = kappa[c] * z[c]
+        for i in range(out.shape[0]):
+            out[i] += kz * irows[c, i]
+
+
+@njit(cache=True)
 def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_end_rpm,
               rows, trows, irows, W, implicit, eta, eta_dot, ge_prev, y_prev, kappa_prev, clock, E, G, g_static,
               mp, table, bk, bc, bcl, bound,
@@ -135,6 +147,7 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     ei = np.empty(nm)
     edi = np.empty(nm)
     z = np.empty(n_imp)
+    zend = np.empty(n_imp)
     zp = np.empty(n_imp)
     kappa = np.empty(n_imp)
     act = np.empty(n_imp, dtype=np.int64)
@@ -188,13 +201,7 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
             if kappa[1 + j] != 0.0:
                 Q[Y_BEARING + j] -= kappa[1 + j] * z[1 + j]
         _modal_force(rows, Q, g_static, ge)
-        for i in range(nm):
-            gi[i] = 0.0
-        for a in range(n_act):
-            c = act[a]
-            kz = kappa[c] * z[c]
-            for i in range(nm):
-                gi[i] += kz * irows[c, i]
+        _implicit_force(act, n_act, kappa, z, irows, gi)
         if has_prev:
             # Keep the explicit history consistent when a spring moved between the explicit and implicit parts.
             changed = False
@@ -231,13 +238,9 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                     cb = act[b]
                     A[a, b] = (1.0 if a == b else 0.0) - W[ca, cb] * kappa[cb]
             _solve_small(A, rhs, n_act)
-            for i in range(nm):
-                corr[i] = 0.0
             for a in range(n_act):
-                ca = act[a]
-                kz = kappa[ca] * rhs[a]
-                for i in range(nm):
-                    corr[i] += kz * irows[ca, i]
+                zend[act[a]] = rhs[a]
+            _implicit_force(act, n_act, kappa, zend, irows, corr)
             for i in range(nm):
                 aq[i] += G[i, 1] * corr[i]
                 av[i] += G[i, 3] * corr[i]

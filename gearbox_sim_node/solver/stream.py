@@ -141,13 +141,17 @@ class Simulator:
         return self.basis.shapes @ self.eta, self.basis.shapes @ self.eta_dot
 
     # -- running ----------------------------------------------------------------------------------------------
-    def run(self, n_samples: int, speed_end_rpm: float | None = None) -> Chunk:
-        """Advance ``n_samples`` output samples; the speed ramps linearly to ``speed_end_rpm`` if given."""
+    def _chunk_request(self, n_samples, speed_end_rpm) -> tuple[int, float, float]:
+        """Validated (n_samples, start speed, end speed) of a :meth:`run` call."""
         n_samples = int(n_samples)
         if n_samples < 1:
             raise ValueError(f"n_samples: got {n_samples}; accepted: >= 1")
         start = self._speed
-        end = start if speed_end_rpm is None else self._check_speed(speed_end_rpm)
+        return n_samples, start, start if speed_end_rpm is None else self._check_speed(speed_end_rpm)
+
+    def run(self, n_samples: int, speed_end_rpm: float | None = None) -> Chunk:
+        """Advance ``n_samples`` output samples; the speed ramps linearly to ``speed_end_rpm`` if given."""
+        n_samples, start, end = self._chunk_request(n_samples, speed_end_rpm)
         duration = n_samples * self.sample_period
         capacity = int(math.ceil(duration * self.pinion_teeth * max(start, end) / 60.0)) + 2
         out = np.empty((n_samples, sg.N_CHANNELS))
@@ -229,6 +233,7 @@ class LumpedStream:
         self.samples_done = 0
 
     _check_speed = Simulator._check_speed
+    _chunk_request = Simulator._chunk_request
     speed_rpm = Simulator.speed_rpm
     time = Simulator.time
     run_for = Simulator.run_for
@@ -253,11 +258,7 @@ class LumpedStream:
         return row
 
     def run(self, n_samples: int, speed_end_rpm: float | None = None) -> Chunk:
-        n_samples = int(n_samples)
-        if n_samples < 1:
-            raise ValueError(f"n_samples: got {n_samples}; accepted: >= 1")
-        start = self._speed
-        end = start if speed_end_rpm is None else self._check_speed(speed_end_rpm)
+        n_samples, start, end = self._chunk_request(n_samples, speed_end_rpm)
         f_mesh = self.model.geometry.mesh_frequency_hz
         t0 = self.time
         first = self._row(*self._sim.state, self._sim.mesh_phase, start)
