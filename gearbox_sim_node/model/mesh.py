@@ -30,7 +30,7 @@ CONTACT_DRIVE = 1
 CONTACT_BACK = -1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def dead_zone(x, half_width):
     """Eq. 8/12/21: x - b above b, 0 inside [-b, b], x + b below -b."""
     if x > half_width:
@@ -40,7 +40,7 @@ def dead_zone(x, half_width):
     return 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def operating_geometry(dx, dy, l0, phi0, base_radius_sum, drive_sign):
     """Eq. 2 and 6: centre distance l (m), operating pressure angle alpha (rad), line-of-action angle phi (rad).
 
@@ -56,7 +56,7 @@ def operating_geometry(dx, dy, l0, phi0, base_radius_sum, drive_sign):
     return centre, alpha, alpha - drive_sign * psi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def backlash_change(base_radius_1, base_radius_2, centre_distance, pressure_angle_nominal):
     """Eq. 10: Delta b = 2 (rb1 + rb2) (inv(alpha(t)) - inv(alpha_0)), alpha(t) = acos((rb1 + rb2)/l(t))."""
     ratio = (base_radius_1 + base_radius_2) / centre_distance
@@ -68,7 +68,7 @@ def backlash_change(base_radius_1, base_radius_2, centre_distance, pressure_angl
     return 2.0 * (base_radius_1 + base_radius_2) * (inv_t - inv_0)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def fill_mesh_direction(phi, drive_sign, cos_bb, sin_bb, rb1, rb2, out):
     """Eq. 3 into ``out`` (12): the mesh deflection is delta = out . q12 - e(t)."""
     sp = math.sin(phi)

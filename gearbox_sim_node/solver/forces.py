@@ -99,7 +99,7 @@ def pack_bearing_parameters(model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return k, c, cl
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def tvms_shape(table, phase):
     """Periodic linear interpolation of the unit TVMS shape at mesh phase ``phase`` (rad)."""
     n = table.shape[0]
@@ -115,7 +115,7 @@ def tvms_shape(table, phase):
     return table[i] + frac * (table[j] - table[i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def nonlinear_forces(y, yd, mesh_phase, mesh_omega, mp, table, bk, bc, bcl, Q, diag):
     """Remainder generalised forces ``Q`` (N_PROJ) for projections ``y`` and their rates ``yd``.
 
@@ -188,7 +188,7 @@ def nonlinear_forces(y, yd, mesh_phase, mesh_omega, mp, table, bk, bc, bcl, Q, d
     diag[D_FZ] = force * mp[P_SIN_BB]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def write_channels(y, torsion, diag, speed_rpm, mesh_phase, row):
     """Fill one output row (``signals.CHANNELS`` order)."""
     row[sg.COL_PINION_TORSION] = torsion[0]

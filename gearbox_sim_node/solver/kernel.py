@@ -24,7 +24,7 @@ STATUS_STROBE_OVERFLOW = 3
 TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, error_model="numpy")
 def _project(rows, eta, eta_dot, y, yd):
     """y = R eta and y' = R eta' over the contiguous rows of R."""
     for r in range(rows.shape[0]):
@@ -37,7 +37,7 @@ def _project(rows, eta, eta_dot, y, yd):
         yd[r] = sw
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, error_model="numpy")
 def _modal_force(rows, Q, g_static, g):
     """g = g_static + R^T Q, looping along the contiguous rows."""
     nm = g.shape[0]
@@ -50,7 +50,7 @@ def _modal_force(rows, Q, g_static, g):
                 g[i] += rows[r, i] * qr
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _check(y, yd, bound):
     """Index of the first projection that is non-finite or beyond its ``bound[r]`` (-1: all fine); status."""
     for r in range(y.shape[0]):
@@ -61,7 +61,7 @@ def _check(y, yd, bound):
     return -1, STATUS_OK
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _torsion(trows, eta, out):
     for r in range(2):
         s = 0.0
@@ -70,7 +70,7 @@ def _torsion(trows, eta, out):
         out[r] = s
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _solve_small(A, b, n):
     """Solve the leading n x n block of A x = b in place (Gaussian elimination, partial pivoting); x -> b."""
     for c in range(n):
@@ -94,7 +94,7 @@ def _solve_small(A, b, n):
         b[c] = s / A[c, c]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _implicit_coordinates(y, mp, cphi0, sphi0, z):
     """The 13 implicit coordinates: z0 = V0 . q12 (mesh), z1..12 = the bearing translations."""
     z[0] = cphi0 * y[Y_A] + sphi0 * y[Y_B] + y[Y_C]
@@ -102,7 +102,7 @@ def _implicit_coordinates(y, mp, cphi0, sphi0, z):
         z[1 + j] = y[Y_BEARING + j]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _implicit_force(act, n_act, kappa, z, irows, out):
     """Modal force of the implicit springs: out = sum over the active c of kappa_c z_c rho_c."""
     for i in range(out.shape[0]):
@@ -114,7 +114,7 @@ def _implicit_force(act, n_act, kappa, z, irows, out):
             out[i] += kz * irows[c, i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_end_rpm,
               rows, trows, irows, W, implicit, eta, eta_dot, ge_prev, y_prev, kappa_prev, clock, E, G, g_static,
               mp, table, bk, bc, bcl, bound,
