@@ -11,7 +11,7 @@ import pytest
 from gearbox_sim_node.model.assembly import GearboxModel
 from gearbox_sim_node.model.config import load_config
 from gearbox_sim_node.model.mesh import dead_zone
-from gearbox_sim_node.solver.forces import Y_A, Y_B, Y_BEARING, Y_C
+from gearbox_sim_node.solver.forces import P_COS_PHI0, P_SIN_PHI0, Y_A, Y_B, Y_BEARING, Y_C
 from gearbox_sim_node.solver.reference import ReferenceIntegrator
 from gearbox_sim_node.solver.stream import Simulator
 
@@ -91,7 +91,7 @@ def _energy(sim, model, clearance):
     w2 = (2 * math.pi * sim.basis.frequencies_hz) ** 2
     y = sim.rows @ sim.eta
     k_mesh, b0 = model.mesh.stiffness_mean, model.mesh.half_backlash
-    w_mesh = np.array([sim.law.mp[6], sim.law.mp[7], 1.0])  # cos(phi0), sin(phi0), 1 (P_COS_PHI0, P_SIN_PHI0)
+    w_mesh = np.array([sim.law.mp[P_COS_PHI0], sim.law.mp[P_SIN_PHI0], 1.0])
     z_mesh = w_mesh @ y[[Y_A, Y_B, Y_C]]
     kb = np.tile(model.bearing.translational_stiffness, 4)
     xb = y[Y_BEARING:]

@@ -30,6 +30,9 @@ from ..model.mesh import dead_zone, fill_mesh_direction
 # Rows of the projection y (and of the generalised force Q).
 Y_A, Y_B, Y_C, Y_DX, Y_DY, Y_BEARING = 0, 1, 2, 3, 4, 5
 N_PROJ = 17
+PROJECTION_LABELS = ("mesh deflection (cos part)", "mesh deflection (sin part)", "mesh deflection (constant part)",
+                     "centre-line offset x", "centre-line offset y",
+                     *(f"bearing {b} {a}" for b in sg.BEARING_NAMES for a in ("x", "y", "z")))
 # Layout of the float parameter vector ``mp`` (built by :func:`pack_mesh_parameters`).
 (P_RB_SUM, P_L0_COS, P_L0_SIN, P_ALPHA0, P_INV_ALPHA0, P_DRIVE, P_COS_PHI0, P_SIN_PHI0, P_K_MEAN, P_K_AMP,
  P_C_MESH, P_B0, P_TE_AMP, P_TE_PHASE, P_CASE, P_COS_BB, P_SIN_BB) = range(17)

@@ -17,11 +17,7 @@ from ..model.assembly import GearboxModel
 from ..model.config import ConfigError
 from ..model.mesh import dead_zone
 from . import kernel
-from .forces import N_PROJ, P_COS_PHI0, P_SIN_PHI0, Y_A, Y_BEARING, Y_C, ForceLaw
-
-PROJECTION_LABELS = ("mesh deflection (cos part)", "mesh deflection (sin part)", "mesh deflection (constant part)",
-                     "centre-line offset x", "centre-line offset y",
-                     *(f"bearing {b} {a}" for b in sg.BEARING_NAMES for a in ("x", "y", "z")))
+from .forces import N_PROJ, P_COS_PHI0, P_SIN_PHI0, PROJECTION_LABELS, Y_A, Y_BEARING, Y_C, ForceLaw
 from .modal import ModalBasis
 
 
@@ -55,12 +51,14 @@ class Chunk:
 class Simulator:
     """Fast FE simulation of a :class:`GearboxModel` (or a config dict) by modal reduction."""
 
-    def __init__(self, *args, **kwargs):
-        with one_blas_thread():
-            self._build(*args, **kwargs)
-
-    def _build(self, model: GearboxModel | dict, speed_rpm: float | None = None, cutoff_hz: float | None = None,
+    def __init__(self, model: GearboxModel | dict, speed_rpm: float | None = None, cutoff_hz: float | None = None,
                  sample_rate_hz: float | None = None, substeps: int | None = None, implicit_contacts: bool = True):
+        """speed_rpm, cutoff_hz, sample_rate_hz, substeps default to the config's ``load`` and ``solver`` values;
+        ``implicit_contacts=False`` keeps every nonlinear remainder explicit (for comparison)."""
+        with one_blas_thread():
+            self._build(model, speed_rpm, cutoff_hz, sample_rate_hz, substeps, implicit_contacts)
+
+    def _build(self, model, speed_rpm, cutoff_hz, sample_rate_hz, substeps, implicit_contacts):
         self.model = model if isinstance(model, GearboxModel) else GearboxModel(model)
         self.implicit_contacts = bool(implicit_contacts)
         solver = self.model.config["solver"]
