@@ -22,8 +22,8 @@ from ..blas import one_blas_thread
 from ..signals import BEARING_NAMES
 from . import tvms
 from .bearing import BearingElement
-from .gear import GearBody, GearPairGeometry, gear_bodies_from_config
-from .mesh import equivalent_mass, fill_mesh_direction, mesh_direction
+from .gear import GearPairGeometry, gear_bodies_from_config
+from .mesh import equivalent_mass, fill_mesh_direction, mesh_damping, mesh_direction
 from .shaft import ShaftSection, assemble_uniform_shaft
 
 DOF_NAMES = ("x", "y", "z", "theta_x", "theta_y", "theta_z")
@@ -86,8 +86,8 @@ class GearboxModel:
             centre_distance=self.geometry.centre_distance, position_angle=math.radians(g["position_angle_deg"]),
             pressure_angle=self.geometry.transverse_pressure_angle, drive_sign=g["drive_direction"],
             stiffness_mean=k_mean, stiffness_amplitude=m["stiffness_scale"] * m["stiffness_amplitude"],
-            damping=2.0 * m["damping_ratio"] * math.sqrt(
-                k_mean * equivalent_mass(self.pinion.polar_inertia, self.wheel.polar_inertia, rb1, rb2)),
+            damping=mesh_damping(m["damping_ratio"], k_mean, self.pinion.polar_inertia, self.wheel.polar_inertia,
+                                 rb1, rb2),
             half_backlash=m["half_backlash"], te_amplitude=m["te_amplitude"], te_phase=m["te_phase"],
             tvms_table=tvms.tvms_table(m["stiffness_waveform"], self.geometry.contact_ratio_profile,
                                        self.geometry.contact_ratio_face),
@@ -312,7 +312,3 @@ class GearboxModel:
         """F = T1 / (rb1 cos(beta_b)), N."""
         return self.input_torque / (self.mesh.rb1 * math.cos(self.mesh.base_helix_angle))
 
-
-def gear_body_summary(body: GearBody) -> dict:
-    return {"mass_kg": body.mass, "polar_inertia_kg_m2": body.polar_inertia,
-            "diametral_inertia_kg_m2": body.diametral_inertia}
