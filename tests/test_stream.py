@@ -512,3 +512,45 @@ def test_fe_harmonic_stiffness_stays_within_mean_plus_minus_amplitude():
     k = assert_finite(s.run(2000)).channel("mesh_stiffness")
     assert np.all(k >= (6e8 - 6e7) * (1 - 1e-9)) and np.all(k <= (6e8 + 6e7) * (1 + 1e-9))
     assert np.ptp(k) > 0.99 * 2 * 6e7
+
+
+# ------------------------------------------------------------------------------ live reconfiguration
+def test_reconfigured_without_changes_continues_the_run(model):
+    """Carrying the state through the physical DOFs into an identical model maps it exactly and continues the
+    same trajectory; the restarted force history (first step at constant force) costs a transient that has
+    died out within a few mesh periods."""
+    a = Simulator(model, speed_rpm=4000.0)
+    a.run(400)
+    b = a.reconfigured([])
+    np.testing.assert_allclose(b.eta, a.eta, rtol=0, atol=1e-12 * np.abs(a.eta).max())
+    np.testing.assert_allclose(b.eta_dot, a.eta_dot, rtol=0, atol=1e-12 * np.abs(a.eta_dot).max())
+    ca, cb = a.run(400), b.run(400)
+    np.testing.assert_allclose(cb.time, ca.time, rtol=0, atol=1e-15)
+    scale = np.ptp(ca.channel("dte"))
+    diff = np.abs(cb.channel("dte") - ca.channel("dte"))
+    assert diff.max() < 0.05 * scale  # the first step after the restart (measured: 2 %)
+    assert diff[200:].max() < 1e-4 * scale  # 10 mesh periods later
+
+
+def test_reconfigured_backlash_takes_effect_and_keeps_time(model):
+    a = Simulator(model, speed_rpm=4000.0)
+    a.run(200)
+    b = a.reconfigured(["mesh.half_backlash=2e-6", "model.case=uncoupled"])
+    c = b.run(200)
+    assert c.time[0] == pytest.approx(200 * a.sample_period, abs=1e-15)
+    assert np.all(c.channel("backlash") == 4e-6)
+    assert np.isfinite(c.data).all()
+
+
+def test_reconfigured_refuses_bad_and_fixed_values_and_leaves_the_original(model):
+    a = Simulator(model, speed_rpm=4000.0)
+    a.run(100)
+    state = a.get_state()
+    with pytest.raises(ConfigError, match="mesh.half_backlash"):
+        a.reconfigured(["mesh.half_backlash=-1"])
+    with pytest.raises(ConfigError, match="solver.substeps: cannot change while running"):
+        a.reconfigured(["solver.substeps=7"])
+    after = a.get_state()
+    for key in state:
+        np.testing.assert_array_equal(np.asarray(after[key]), np.asarray(state[key]))
+    assert np.isfinite(a.run(10).data).all()

@@ -134,6 +134,35 @@ class Simulator:
         self.samples_done = state["samples_done"]
         self._speed = state["speed_rpm"]
 
+    LIVE_FIXED = ("model.fidelity", "solver.sample_rate_hz", "solver.substeps", "solver.modal_cutoff_hz",
+                  "shafts.elements")
+
+    def reconfigured(self, overrides) -> "Simulator":
+        """A simulator with some parameters changed (dotted overrides, as for ``load_config``), continuing from
+        this one's physical state, time, mesh phase and speed: for a node that takes parameter changes live.
+
+        The modal state is carried through the physical DOFs (q = Phi eta, then eta' = Phi'^T M' q), so a change
+        that moves the modes (stiffness scales, backlash, case, load) keeps the displacements and velocities of
+        the retained modes. The force history restarts (the first step holds its force constant), a numerical
+        transient of about 2 % of the DTE amplitude that dies out within a few mesh periods. This simulator is left untouched, and a bad value raises
+        ConfigError. The sampling, the reduction and the mesh of the model cannot change live (``LIVE_FIXED``)."""
+        from ..model.config import apply_overrides, flatten, validate  # noqa: PLC0415
+
+        cfg = validate(apply_overrides(self.model.config, overrides))
+        before, after = flatten(self.model.config), flatten(cfg)
+        fixed = [k for k in self.LIVE_FIXED if before[k] != after[k]]
+        if fixed:
+            raise ConfigError(f"{', '.join(fixed)}: cannot change while running; accepted: the current value")
+        new = Simulator(cfg, speed_rpm=self._speed, cutoff_hz=self.cutoff_hz, sample_rate_hz=self.sample_rate_hz,
+                        substeps=self.substeps, implicit_contacts=self.implicit_contacts)
+        q, qd = self.physical_state()
+        new.eta[:] = new.basis.project(new.model, q)
+        new.eta_dot[:] = new.basis.project(new.model, qd)
+        new.clock[:] = self.clock
+        new.clock[2] = 0.0  # no force history yet
+        new.samples_done = self.samples_done
+        return new
+
     def physical_state(self) -> tuple[np.ndarray, np.ndarray]:
         """(q, q') of all DOFs (m, rad; m/s, rad/s) reconstructed from the retained modes."""
         return self.basis.shapes @ self.eta, self.basis.shapes @ self.eta_dot
