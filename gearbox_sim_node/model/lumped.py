@@ -56,6 +56,7 @@ import numba
 import numpy as np
 from scipy.optimize import brentq
 
+from ..numerics import hermite_weights
 from .mesh import dead_zone
 
 __all__ = [
@@ -367,12 +368,7 @@ def _run_kernel(
                         sig = 1.0
                     elif sig < 0.0:
                         sig = 0.0
-                    s2 = sig * sig
-                    s3 = s2 * sig
-                    h00 = 2.0 * s3 - 3.0 * s2 + 1.0
-                    h10 = s3 - 2.0 * s2 + sig
-                    h01 = -2.0 * s3 + 3.0 * s2
-                    h11 = s3 - s2
+                    h00, h10, h01, h11 = hermite_weights(sig)
                     if n_strobe >= cap:
                         return 4, n_strobe, x, v, theta, cycles, count, t_k + h
                     st_t[n_strobe] = t_k + sig * h

@@ -14,6 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ..numerics import hermite_slope_weights, hermite_weights
 from .forces import (D_BACKLASH, D_DELTA, N_DIAG, P_COS_PHI0, P_K_MEAN, P_SIN_PHI0, Y_A, Y_B, Y_BEARING, Y_C,
                      nonlinear_forces, write_channels)
 
@@ -256,19 +257,11 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
         if new_phase >= TWO_PI:
             # Poincare strobe inside the step: cubic Hermite on (eta, eta') in the step fraction theta.
             theta = (TWO_PI - phase) / (new_phase - phase)
-            th2 = theta * theta
-            th3 = th2 * theta
-            h00 = 2 * th3 - 3 * th2 + 1
-            h10 = th3 - 2 * th2 + theta
-            h01 = -2 * th3 + 3 * th2
-            h11 = th3 - th2
-            d00 = (6 * th2 - 6 * theta) / step
-            d10 = 3 * th2 - 4 * theta + 1
-            d01 = (-6 * th2 + 6 * theta) / step
-            d11 = 3 * th2 - 2 * theta
+            h00, h10, h01, h11 = hermite_weights(theta)
+            d00, d10, d01, d11 = hermite_slope_weights(theta)
             for i in range(nm):
                 ei[i] = h00 * eta0[i] + h10 * step * eta_dot0[i] + h01 * eta[i] + h11 * step * eta_dot[i]
-                edi[i] = d00 * eta0[i] + d10 * eta_dot0[i] + d01 * eta[i] + d11 * eta_dot[i]
+                edi[i] = (d00 * eta0[i] + d01 * eta[i]) / step + d10 * eta_dot0[i] + d11 * eta_dot[i]
             _project(rows, ei, edi, y, yd)
             nonlinear_forces(y, yd, 0.0, omega_m, mp, table, bk, bc, bcl, Q, diag)
             if n_strobe < capacity:
