@@ -262,7 +262,8 @@ def test_value_errors_name_key_and_accepted_range(dotted, value, fragment):
     ("mesh.stiffness_mean=.inf", ["mesh.stiffness_mean", "not a finite number", "float in (0, +inf)"]),
     ("mesh.half_backlash=-1e-6", ["mesh.half_backlash", "float in [0, 0.001]"]),
     ("gears.pinion_teeth=4", ["gears.pinion_teeth", "int in [5, 500]"]),
-    ("shafts.elements=0", ["shafts.elements", "int in [1, 200]"]),
+    ("shafts.elements=0", ["shafts.elements", "int in [2, 200]"]),
+    ("shafts.elements=7", ["shafts.elements", "odd count", "even int in [2, 200]"]),
     ("model.case=foo", ["model.case", "one of tooth_only, uncoupled, coupled"]),
     ("gears.drive_direction=0", ["gears.drive_direction", "one of 1, -1"]),
     ("shafts.poisson_ratio=0.5", ["shafts.poisson_ratio", "float in [0, 0.5)"]),
@@ -291,7 +292,7 @@ def test_consistency_errors_state_the_effective_range(overrides, fragments):
 
 
 @pytest.mark.parametrize("overrides", [
-    ["gears.pinion_teeth=5"], ["gears.pinion_teeth=500"], ["shafts.elements=1"], ["shafts.elements=200"],
+    ["gears.pinion_teeth=5"], ["gears.pinion_teeth=500"], ["shafts.elements=2"], ["shafts.elements=200"],
     ["shafts.poisson_ratio=0"], ["shafts.poisson_ratio=0.4999"], ["mesh.half_backlash=0"],
     ["mesh.half_backlash=1e-3"], ["mesh.stiffness_amplitude=0"], ["shafts.inner_diameter=0"],
     ["load.speed_rpm=10000"], ["gears.drive_direction=-1"], ["model.case=uncoupled"],
@@ -455,7 +456,7 @@ def test_edited_copy_of_paper_yaml_loads(tmp_path):
 def test_invalid_value_in_file_names_key(tmp_path):
     path = tmp_path / "bad.yaml"
     path.write_text(DEFAULT_CONFIG_PATH.read_text().replace("elements: 20", "elements: 0"))
-    raises_config_error(lambda: load_config(path), "shafts.elements", "int in [1, 200]")
+    raises_config_error(lambda: load_config(path), "shafts.elements", "int in [2, 200]")
 
 
 def test_missing_file(tmp_path):

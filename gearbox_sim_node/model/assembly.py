@@ -76,7 +76,7 @@ class GearboxModel:
         self.elements_per_shaft = s["elements"]
         self.nodes_per_shaft = s["elements"] + 1
         self.n_dof = 2 * 6 * self.nodes_per_shaft
-        self.gear_node = s["elements"] // 2  # mid-span (nearest node below mid-span for an odd count)
+        self.gear_node = s["elements"] // 2  # mid-span (the config admits even counts only)
         self.bearing_nodes = (0, s["elements"])
 
         rb1, rb2 = self.geometry.base_radii

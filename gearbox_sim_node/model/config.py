@@ -128,7 +128,7 @@ SCHEMA: dict[str, dict[str, Param]] = {
         "density": _pos("kg/m^3", "density"),
         "poisson_ratio": Param("float", "", "Poisson ratio", low=0.0, high=0.5, high_open=True),
         "elements": Param("int", "", "Timoshenko elements per shaft (even: gear at a node at mid-span)",
-                          low=1, high=200),
+                          low=2, high=200),
         "rayleigh_damping_ratio": _nonneg("", "Rayleigh damping ratio at the first two flexible modes",
                                           high=0.5),
     },
@@ -224,6 +224,9 @@ def validate(raw: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
 
 def _check_consistency(cfg: dict[str, dict[str, Any]]) -> None:
     s = cfg["shafts"]
+    if s["elements"] % 2:
+        raise ConfigError(f"shafts.elements: got {s['elements']!r}, an odd count puts no node at mid-span for the "
+                          f"gear; accepted: an even int in [2, 200]")
     if s["inner_diameter"] >= s["outer_diameter"]:
         raise ConfigError(f"shafts.inner_diameter: got {s['inner_diameter']!r}; accepted: "
                           f"[0, shafts.outer_diameter = {s['outer_diameter']!r})")
