@@ -232,3 +232,18 @@ def test_console_script_version():
     r = subprocess.run([exe, "--version"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == __version__
+
+
+def test_bench_json_rows_have_the_documented_fields(capsys):
+    """`bench --json` prints one row per speed with the documented keys (figures are not asserted: speed is
+    measured by the benchmark, not by tests)."""
+    assert main(["bench", "--quick", "--json", "--speeds-rpm", "4000"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert len(rows) == 1
+    row = rows[0]
+    for key in ("case", "speed_rpm", "real_time_factor", "speedup_vs_scipy", "kernel_poincare_error_m",
+                "scipy_rtol", "scipy_accuracy_matched", "cores"):
+        assert key in row, key
+    assert row["case"] == "coupled" and row["speed_rpm"] == 4000.0
+    assert row["real_time_factor"] > 0 and row["speedup_vs_scipy"] > 0
+    assert isinstance(row["scipy_accuracy_matched"], bool)
