@@ -34,7 +34,7 @@ def describe(cfg: dict) -> dict:
 
     model = GearboxModel(cfg)
     geo = model.geometry
-    sim = make_simulator(cfg)
+    sim = make_simulator(model)  # the model is assembled (and its modes solved) once
     iso = mean_mesh_stiffness_iso6336(geo.pinion_teeth, geo.wheel_teeth, geo.normal_module,
                                       geo.normal_pressure_angle, geo.helix_angle, geo.face_width,
                                       geo.contact_ratio_profile,

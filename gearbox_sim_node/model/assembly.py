@@ -23,7 +23,7 @@ from ..signals import BEARING_NAMES
 from . import tvms
 from .bearing import BearingElement
 from .gear import GearPairGeometry, gear_bodies_from_config
-from .mesh import equivalent_mass, fill_mesh_direction, mesh_damping, mesh_direction
+from .mesh import dead_zone, equivalent_mass, mesh_damping, mesh_direction
 from .shaft import ShaftSection, assemble_uniform_shaft
 
 DOF_NAMES = ("x", "y", "z", "theta_x", "theta_y", "theta_z")
@@ -249,15 +249,15 @@ class GearboxModel:
         where an active-set iteration would cycle. The free rolling mode is held at zero."""
         v0 = self.mesh.nominal_direction
         g, bdofs = self.gear_dofs, self.bearing_dofs
-        kb = np.tile(self.bearing.translational_stiffness, 4)
-        cl = np.zeros(12) if self.case == "tooth_only" else np.tile(self.bearing.translational_clearance, 4)
+        kb, _, cl = self.bearing_translations()
         k_mesh, b0 = self.mesh.stiffness_mean, self.mesh.half_backlash
         rigid = self.rigid_modes()
-        K_base = (self.K_shaft + self.K_bearing - self._translational_bearing_matrix()
-                  + self.M @ rigid @ rigid.T @ self.M * k_mesh)
+        # Shafts and the linear bearing tilts; the bearing translations enter through their dead zones.
+        K_base = self.K_shaft + self.K_bearing + self.M @ rigid @ rigid.T @ self.M * k_mesh
+        K_base[bdofs, bdofs] -= kb
         # A DOF floating in its clearance has no stiffness; a tiny spring keeps the Newton matrix regular.
         K_reg = K_base + 1e-9 * k_mesh * np.eye(self.n_dof)
-        dead = np.vectorize(lambda x, b: x - b if x > b else (x + b if x < -b else 0.0))
+        dead = np.vectorize(dead_zone)
 
         def energy_and_gradient(q):
             fm = dead(v0 @ q[g], b0)
@@ -290,18 +290,16 @@ class GearboxModel:
         raise RuntimeError(f"static equilibrium did not converge in {max_iterations} Newton steps "
                            f"(residual {np.linalg.norm(grad):.3g} N)")
 
-    def _translational_bearing_matrix(self) -> np.ndarray:
-        K = np.zeros((self.n_dof, self.n_dof))
-        kb = np.tile(self.bearing.translational_stiffness, 4)
-        K[self.bearing_dofs, self.bearing_dofs] = kb
-        return K
-
     # -- derived quantities -----------------------------------------------------------------------------------
+    def bearing_translations(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(stiffness N/m, damping N s/m, clearance m) of the 12 bearing translations, in ``bearing_dofs``
+        order; the clearance is 0 in the tooth-only case (bearings linear)."""
+        b = self.bearing
+        clearance = np.zeros(12) if self.case == "tooth_only" else np.tile(b.translational_clearance, 4)
+        return np.tile(b.translational_stiffness, 4), np.full(12, b.damping), clearance
+
     def mesh_direction_at(self, phi: float) -> np.ndarray:
-        out = np.empty(12)
-        fill_mesh_direction(phi, float(self.mesh.drive_sign), math.cos(self.mesh.base_helix_angle),
-                            math.sin(self.mesh.base_helix_angle), self.mesh.rb1, self.mesh.rb2, out)
-        return out
+        return mesh_direction(phi, self.mesh.drive_sign, self.mesh.base_helix_angle, self.mesh.rb1, self.mesh.rb2)
 
     @property
     def equivalent_mass(self) -> float:

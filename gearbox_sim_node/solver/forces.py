@@ -93,13 +93,7 @@ def pack_mesh_parameters(model) -> np.ndarray:
 
 def pack_bearing_parameters(model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(stiffness, damping, clearance) of the 12 bearing translations; clearance 0 in the tooth-only case."""
-    b = model.bearing
-    k = np.tile(b.translational_stiffness, 4)
-    c = np.full(12, b.damping)
-    cl = np.tile(b.translational_clearance, 4)
-    if model.case == "tooth_only":
-        cl[:] = 0.0
-    return k, c, cl
+    return model.bearing_translations()
 
 
 @njit(cache=True, error_model="numpy")

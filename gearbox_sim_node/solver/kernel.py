@@ -96,7 +96,7 @@ def _solve_small(A, b, n):
 
 
 @njit(cache=True, error_model="numpy")
-def _implicit_coordinates(y, mp, cphi0, sphi0, z):
+def _implicit_coordinates(y, cphi0, sphi0, z):
     """The 13 implicit coordinates: z0 = V0 . q12 (mesh), z1..12 = the bearing translations."""
     z[0] = cphi0 * y[Y_A] + sphi0 * y[Y_B] + y[Y_C]
     for j in range(12):
@@ -179,7 +179,7 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
             _torsion(trows, eta, tors)
             write_channels(y, tors, diag, speed, phase, out[k // substeps])
         # Split the remainder: the springs it cancels (kappa z rho) go implicit, the rest stays explicit.
-        _implicit_coordinates(y, mp, cphi0, sphi0, z)
+        _implicit_coordinates(y, cphi0, sphi0, z)
         n_act = 0
         for i in range(n_imp):
             kappa[i] = 0.0
@@ -210,7 +210,7 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                 if kappa[c] != kappa_prev[c]:
                     changed = True
             if changed:
-                _implicit_coordinates(y_prev, mp, cphi0, sphi0, zp)
+                _implicit_coordinates(y_prev, cphi0, sphi0, zp)
                 for c in range(n_imp):
                     dk = kappa[c] - kappa_prev[c]
                     if dk != 0.0:

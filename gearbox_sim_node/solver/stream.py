@@ -314,9 +314,10 @@ class LumpedStream:
         return Chunk(t0 + self.sample_period * np.arange(n_samples), data, r["strobe_time"], strobes)
 
 
-def make_simulator(cfg: dict, **kwargs) -> Simulator | LumpedStream:
-    """The simulator of the configured fidelity (``model.fidelity``)."""
-    if cfg["model"]["fidelity"] == "lumped":
+def make_simulator(cfg: dict | GearboxModel, **kwargs) -> Simulator | LumpedStream:
+    """The simulator of the configured fidelity (``model.fidelity``), from a config or an assembled model."""
+    config = cfg.config if isinstance(cfg, GearboxModel) else cfg
+    if config["model"]["fidelity"] == "lumped":
         kwargs.pop("cutoff_hz", None)
         return LumpedStream(cfg, **kwargs)
     return Simulator(cfg, **kwargs)
