@@ -196,7 +196,13 @@ def _dispatch(args) -> int:
         elif args.command == "bench":
             from .bench import run_bench
 
-            speeds = [float(s) for s in args.speeds_rpm.split(",") if s.strip()]
+            try:
+                speeds = [float(s) for s in args.speeds_rpm.split(",") if s.strip()]
+            except ValueError:
+                speeds = []
+            if not speeds or not all(math.isfinite(v) and v > 0 for v in speeds):
+                raise ConfigError(f"--speeds-rpm: got {args.speeds_rpm!r}; accepted: comma-separated speeds in "
+                                  f"(0, {cfg['load']['max_speed_rpm']:g}] r/min")
             rows = run_bench(cfg, speeds, quick=args.quick, log=None if args.json else print)
             if args.json:
                 print(json.dumps(rows, indent=2))

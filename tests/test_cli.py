@@ -247,3 +247,10 @@ def test_bench_json_rows_have_the_documented_fields(capsys):
     assert row["case"] == "coupled" and row["speed_rpm"] == 4000.0
     assert row["real_time_factor"] > 0 and row["speedup_vs_scipy"] > 0
     assert isinstance(row["scipy_accuracy_matched"], bool)
+
+
+@pytest.mark.parametrize("speeds", ["abc", "", "0", "-5,1000", "nan"])
+def test_bench_refuses_bad_speed_lists(capsys, speeds):
+    assert main(["bench", "--quick", "--speeds-rpm", speeds]) == 2
+    err = capsys.readouterr().err
+    assert "--speeds-rpm" in err and "accepted" in err
