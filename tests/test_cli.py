@@ -251,6 +251,6 @@ def test_bench_json_rows_have_the_documented_fields(capsys):
 
 @pytest.mark.parametrize("speeds", ["abc", "", "0", "-5,1000", "nan"])
 def test_bench_refuses_bad_speed_lists(capsys, speeds):
-    assert main(["bench", "--quick", "--speeds-rpm", speeds]) == 2
+    assert main(["bench", "--quick", f"--speeds-rpm={speeds}"]) == 2
     err = capsys.readouterr().err
     assert "--speeds-rpm" in err and "accepted" in err
