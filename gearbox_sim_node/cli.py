@@ -74,10 +74,12 @@ def describe(cfg: dict) -> dict:
         "substeps": sim.substeps,
     }
     if cfg["model"]["fidelity"] == "fe":
+        above = model.natural_frequencies()
+        above = above[above > sim.cutoff_hz]
         out.update({"modal_cutoff_hz": sim.cutoff_hz, "retained_modes": sim.basis.n_modes,
+                    "uncoupled_modes_dropped": sim.basis.uncoupled_dropped,
                     "highest_retained_mode_hz": float(sim.basis.frequencies_hz[-1]),
-                    "first_dropped_mode_hz": float(next(iter(model.natural_frequencies()[sim.basis.n_modes:]),
-                                                        math.nan))})
+                    "first_dropped_mode_hz": float(above[0]) if above.size else math.nan})
     return out
 
 

@@ -94,7 +94,7 @@ def _energy(sim, model, clearance):
     w_mesh = np.array([sim.law.mp[P_COS_PHI0], sim.law.mp[P_SIN_PHI0], 1.0])
     z_mesh = w_mesh @ y[[Y_A, Y_B, Y_C]]
     kb = np.tile(model.bearing.translational_stiffness, 4)
-    xb = y[Y_BEARING:]
+    xb = y[Y_BEARING:Y_BEARING + 12]
     energy = 0.5 * sim.eta_dot @ sim.eta_dot + 0.5 * np.sum(w2 * sim.eta ** 2)
     energy += 0.5 * k_mesh * (dead_zone(z_mesh, b0) ** 2 - z_mesh ** 2)
     energy += 0.5 * np.sum(kb * (np.array([dead_zone(x, c) for x, c in zip(xb, clearance)]) ** 2 - xb ** 2))

@@ -554,3 +554,35 @@ def test_reconfigured_refuses_bad_and_fixed_values_and_leaves_the_original(model
     for key in state:
         np.testing.assert_array_equal(np.asarray(after[key]), np.asarray(state[key]))
     assert np.isfinite(a.run(10).data).all()
+
+
+# ----------------------------------------------------------------------------------------------- reduction
+def test_modes_that_nothing_reaches_are_dropped_and_the_rest_kept(model, shared_sim):
+    """A mode below the cutoff is left out only when its shape is zero on every projection and torsion row and
+    the load does not excite it; then it keeps its zero amplitude whatever the force law does, so leaving it
+    out is exact. Every other mode below the cutoff is kept."""
+    from gearbox_sim_node.solver.modal import ModalBasis
+
+    law = shared_sim.law
+    full = ModalBasis.from_model(model, shared_sim.cutoff_hz)
+    basis = shared_sim.basis
+    assert full.uncoupled_dropped == 0
+    assert basis.uncoupled_dropped == full.n_modes - basis.n_modes >= 1
+    kept = np.isin(full.frequencies_hz, basis.frequencies_hz)
+    assert kept.sum() == basis.n_modes
+    rows = np.vstack([law.P, law.T])
+    reach = np.abs(rows @ full.shapes).max(axis=0)
+    load = np.abs(full.static_modal_force)
+    # the dropped ones: zero (round-off) coupling, against O(1) for the kept ones
+    assert reach[~kept].max() < 1e-9 * reach.max() and load[~kept].max() < 1e-9 * load.max()
+    assert np.all((reach[kept] > 1e-6 * reach.max()) | (load[kept] > 1e-6 * load.max()))
+
+
+def test_padding_of_the_mode_axis_stays_zero(sim):
+    """The kernel's zero-padded modes (whole vector lengths) carry no motion after a nonlinear run."""
+    sim.speed_rpm = 8000.0
+    sim.run_for(0.01)
+    n = sim.basis.n_modes
+    assert sim._modal_state.shape[1] % sim.MODE_PADDING == 0 and sim._modal_state.shape[1] >= n
+    assert np.all(sim._modal_state[:, n:] == 0.0)
+    assert np.any(sim._modal_state[0, :n] != 0.0)

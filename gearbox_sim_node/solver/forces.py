@@ -3,7 +3,7 @@
 The mesh direction of Eq. 3 is linear in cos(phi) and sin(phi): V(phi) = cos(phi) A + sin(phi) B + C with
 fixed 12-vectors A, B, C. So the force law needs only these projections of the displacement q:
 
-    y = [A.q12, B.q12, C.q12, x2 - x1, y2 - y1, x, y, z of bearing 1..4]        (17 rows, ``N_PROJ``)
+    y = [A.q12, B.q12, C.q12, x, y, z of bearing 1..4, x2 - x1, y2 - y1]        (17 rows, ``N_PROJ``)
 
 and returns generalised forces Q on the same rows; by virtual work the nodal forces are P^T Q and the modal
 forces Phi^T P^T Q, where P (17 x n_dof) is :func:`projection_matrix`. The fast kernel holds R = P Phi (17 x
@@ -27,12 +27,14 @@ from numba import njit
 from .. import signals as sg
 from ..model.mesh import dead_zone, fill_mesh_direction
 
-# Rows of the projection y (and of the generalised force Q).
-Y_A, Y_B, Y_C, Y_DX, Y_DY, Y_BEARING = 0, 1, 2, 3, 4, 5
+# Rows of the projection y (and of the generalised force Q). The rows that carry a force, and whose rates the
+# law reads, come first (``N_FORCE_ROWS``); the centre-line offsets only move the mesh geometry.
+Y_A, Y_B, Y_C, Y_BEARING, Y_DX, Y_DY = 0, 1, 2, 3, 15, 16
 N_PROJ = 17
+N_FORCE_ROWS = 15
 PROJECTION_LABELS = ("mesh deflection (cos part)", "mesh deflection (sin part)", "mesh deflection (constant part)",
-                     "centre-line offset x", "centre-line offset y",
-                     *(f"bearing {b} {a}" for b in sg.BEARING_NAMES for a in ("x", "y", "z")))
+                     *(f"bearing {b} {a}" for b in sg.BEARING_NAMES for a in ("x", "y", "z")),
+                     "centre-line offset x", "centre-line offset y")
 # Layout of the float parameter vector ``mp`` (built by :func:`pack_mesh_parameters`).
 (P_RB_SUM, P_L0_COS, P_L0_SIN, P_ALPHA0, P_INV_ALPHA0, P_DRIVE, P_COS_PHI0, P_SIN_PHI0, P_K_MEAN, P_K_AMP,
  P_C_MESH, P_B0, P_TE_AMP, P_TE_PHASE, P_CASE, P_COS_BB, P_SIN_BB) = range(17)

@@ -15,7 +15,8 @@ import numpy as np
 from numba import njit
 
 from ..numerics import hermite_slope_weights, hermite_weights
-from .forces import (D_BACKLASH, D_DELTA, N_DIAG, P_COS_PHI0, P_K_MEAN, P_SIN_PHI0, Y_A, Y_B, Y_BEARING, Y_C,
+from .forces import (D_BACKLASH, D_DELTA, N_DIAG, N_FORCE_ROWS, N_PROJ, P_COS_PHI0, P_K_MEAN, P_SIN_PHI0, Y_A, Y_B,
+                     Y_BEARING, Y_C, Y_DX, Y_DY,
                      nonlinear_forces, write_channels)
 
 STATUS_OK = 0
@@ -25,30 +26,51 @@ STATUS_STROBE_OVERFLOW = 3
 TWO_PI = 2.0 * math.pi
 
 
+# The projections are computed four rows at a time so that each pass over the modal vectors feeds eight
+# independent sums (one load of eta and eta' serves four rows); rows 0..15 hold every force-carrying row.
+N_BLOCKED_ROWS = 16
+assert N_FORCE_ROWS <= N_BLOCKED_ROWS and Y_DX < N_BLOCKED_ROWS and Y_DY == N_BLOCKED_ROWS == N_PROJ - 1
+
+
 @njit(cache=True, fastmath=True, error_model="numpy")
 def _project(rows, eta, eta_dot, y, yd):
-    """y = R eta and y' = R eta' over the contiguous rows of R."""
-    for r in range(rows.shape[0]):
-        su = 0.0
-        sw = 0.0
-        for i in range(rows.shape[1]):
-            su += rows[r, i] * eta[i]
-            sw += rows[r, i] * eta_dot[i]
-        y[r] = su
-        yd[r] = sw
+    """y = R eta over all rows and y' = R eta' over the blocked rows (the rate of row Y_DY is never read)."""
+    nm = eta.shape[0]
+    for b in range(N_BLOCKED_ROWS // 4):
+        r = 4 * b
+        s0 = s1 = s2 = s3 = 0.0
+        w0 = w1 = w2 = w3 = 0.0
+        for i in range(nm):
+            e = eta[i]
+            d = eta_dot[i]
+            s0 += rows[r, i] * e
+            s1 += rows[r + 1, i] * e
+            s2 += rows[r + 2, i] * e
+            s3 += rows[r + 3, i] * e
+            w0 += rows[r, i] * d
+            w1 += rows[r + 1, i] * d
+            w2 += rows[r + 2, i] * d
+            w3 += rows[r + 3, i] * d
+        y[r], y[r + 1], y[r + 2], y[r + 3] = s0, s1, s2, s3
+        yd[r], yd[r + 1], yd[r + 2], yd[r + 3] = w0, w1, w2, w3
+    s = 0.0
+    for i in range(nm):
+        s += rows[Y_DY, i] * eta[i]
+    y[Y_DY] = s
+    yd[Y_DY] = 0.0
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
 def _modal_force(rows, Q, g_static, g):
-    """g = g_static + R^T Q, looping along the contiguous rows."""
+    """g = g_static + R^T Q over the blocked rows (Q is zero on the others), four rows per pass."""
     nm = g.shape[0]
     for i in range(nm):
         g[i] = g_static[i]
-    for r in range(rows.shape[0]):
-        qr = Q[r]
-        if qr != 0.0:
-            for i in range(nm):
-                g[i] += rows[r, i] * qr
+    for b in range(N_BLOCKED_ROWS // 4):
+        r = 4 * b
+        q0, q1, q2, q3 = Q[r], Q[r + 1], Q[r + 2], Q[r + 3]
+        for i in range(nm):
+            g[i] += rows[r, i] * q0 + rows[r + 1, i] * q1 + rows[r + 2, i] * q2 + rows[r + 3, i] * q3
 
 
 @njit(cache=True, error_model="numpy")
@@ -115,6 +137,37 @@ def _implicit_force(act, n_act, kappa, z, irows, out):
             out[i] += kz * irows[c, i]
 
 
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _advance(eta, eta_dot, ge, ge_prev, gi, E, G, eta0, eta_dot0, aq, av):
+    """One exponential AB2 step of every mode with the implicit springs' force gi held over the step:
+    force line g(s) = (ge + gi) + (ge - ge_prev - gi) s / h. Keeps the start state in eta0, eta_dot0."""
+    for i in range(eta.shape[0]):
+        q = eta[i]
+        v = eta_dot[i]
+        eta0[i] = q
+        eta_dot0[i] = v
+        g0 = ge[i] + gi[i]
+        g1 = ge[i] - ge_prev[i] - gi[i]
+        aq[i] = E[0, i] * q + E[1, i] * v + G[0, i] * g0 + G[1, i] * g1
+        av[i] = E[2, i] * q + E[3, i] * v + G[2, i] * g0 + G[3, i] * g1
+        ge_prev[i] = ge[i]
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _advance_explicit(eta, eta_dot, ge, ge_prev, E, G, eta0, eta_dot0, aq, av):
+    """:func:`_advance` with no implicit spring active (gi = 0)."""
+    for i in range(eta.shape[0]):
+        q = eta[i]
+        v = eta_dot[i]
+        eta0[i] = q
+        eta_dot0[i] = v
+        g0 = ge[i]
+        g1 = ge[i] - ge_prev[i]
+        aq[i] = E[0, i] * q + E[1, i] * v + G[0, i] * g0 + G[1, i] * g1
+        av[i] = E[2, i] * q + E[3, i] * v + G[2, i] * g0 + G[3, i] * g1
+        ge_prev[i] = ge[i]
+
+
 @njit(cache=True, nogil=True, error_model="numpy")  # nogil: the node records while it runs
 def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_end_rpm,
               rows, trows, irows, W, implicit, eta, eta_dot, ge_prev, y_prev, kappa_prev, clock, E, G, g_static,
@@ -125,21 +178,22 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     rows: R = P Phi (N_PROJ x modes); trows: torsion rows (2 x modes); irows: modal vectors rho (13 x modes)
     of the implicit coordinates; W[i, j] = sum_m rho_i,m G1_m rho_j,m; implicit: 1 treats the springs that the
     force law cancels (a separated mesh, a bearing inside its clearance) implicitly, 0 keeps every remainder
-    explicit (plain exponential Adams-Bashforth 2).
+    explicit (plain exponential Adams-Bashforth 2). E, G: (4 x modes) step propagators, rows (00, 01, 10, 11).
+    The mode axis may carry zero padding (zero rows, propagators and state), which stays zero.
     State kept between calls: eta, eta_dot, ge_prev (explicit modal force of the last step), y_prev, kappa_prev.
     clock: float64[4] = [time (s), mesh phase in [0, 2 pi) (rad), has_previous_force (0/1), strobe count].
     out: (n_samples, N_CHANNELS); strobe_out: (capacity, 1 + N_CHANNELS) rows of [time, channels...].
+    The state is checked (finite, within ``bound``) at every output sample and at the end of the call.
     Returns (status, projection row or -1, time of failure)."""
     nm = eta.shape[0]
-    n_proj = rows.shape[0]
     n_imp = irows.shape[0]
-    y = np.empty(n_proj)
-    yd = np.empty(n_proj)
-    Q = np.empty(n_proj)
+    y = np.empty(N_PROJ)
+    yd = np.empty(N_PROJ)
+    Q = np.zeros(N_PROJ)
     diag = np.empty(N_DIAG)
     tors = np.empty(2)
     ge = np.empty(nm)
-    gi = np.empty(nm)
+    gi = np.zeros(nm)
     aq = np.empty(nm)
     av = np.empty(nm)
     corr = np.empty(nm)
@@ -163,27 +217,34 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     has_prev = clock[2] > 0.5
     n_strobe = 0
     capacity = strobe_out.shape[0]
+    sample = 0
+    until_sample = 0  # steps left before the next output sample
     for k in range(n_steps):
         t = t_start + k * step
         speed = speed_start_rpm + (speed_end_rpm - speed_start_rpm) * (k + 0.5) / n_steps
         omega_m = TWO_PI * pinion_teeth * speed / 60.0
         _project(rows, eta, eta_dot, y, yd)
-        bad, status = _check(y, yd, bound)
-        if bad >= 0:
-            clock[0] = t
-            clock[1] = phase
-            clock[3] = n_strobe
-            return status, bad, t
+        at_sample = until_sample == 0
+        if at_sample:
+            bad, status = _check(y, yd, bound)
+            if bad >= 0:
+                clock[0] = t
+                clock[1] = phase
+                clock[3] = n_strobe
+                return status, bad, t
         nonlinear_forces(y, yd, phase, omega_m, mp, table, bk, bc, bcl, Q, diag)
-        if k % substeps == 0:
+        if at_sample:
             _torsion(trows, eta, tors)
-            write_channels(y, tors, diag, speed, phase, out[k // substeps])
+            write_channels(y, tors, diag, speed, phase, out[sample])
+            sample += 1
+            until_sample = substeps
+        until_sample -= 1
         # Split the remainder: the springs it cancels (kappa z rho) go implicit, the rest stays explicit.
-        _implicit_coordinates(y, cphi0, sphi0, z)
         n_act = 0
         for i in range(n_imp):
             kappa[i] = 0.0
         if implicit:
+            _implicit_coordinates(y, cphi0, sphi0, z)
             if abs(diag[D_DELTA]) < 0.5 * diag[D_BACKLASH]:  # strictly inside the backlash
                 kappa[0] = mp[P_K_MEAN]
             for j in range(12):
@@ -193,16 +254,17 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                 if kappa[i] != 0.0:
                     act[n_act] = i
                     n_act += 1
-        if kappa[0] != 0.0:
-            kz = kappa[0] * z[0]
-            Q[Y_A] -= kz * cphi0
-            Q[Y_B] -= kz * sphi0
-            Q[Y_C] -= kz
-        for j in range(12):
-            if kappa[1 + j] != 0.0:
-                Q[Y_BEARING + j] -= kappa[1 + j] * z[1 + j]
+            if kappa[0] != 0.0:
+                kz = kappa[0] * z[0]
+                Q[Y_A] -= kz * cphi0
+                Q[Y_B] -= kz * sphi0
+                Q[Y_C] -= kz
+            for j in range(12):
+                if kappa[1 + j] != 0.0:
+                    Q[Y_BEARING + j] -= kappa[1 + j] * z[1 + j]
         _modal_force(rows, Q, g_static, ge)
-        _implicit_force(act, n_act, kappa, z, irows, gi)
+        if n_act > 0:
+            _implicit_force(act, n_act, kappa, z, irows, gi)
         if has_prev:
             # Keep the explicit history consistent when a spring moved between the explicit and implicit parts.
             changed = False
@@ -217,16 +279,13 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                         dkz = dk * zp[c]
                         for i in range(nm):
                             ge_prev[i] -= dkz * irows[c, i]
-        for i in range(nm):
-            g1 = ge[i] - ge_prev[i] if has_prev else 0.0
-            q = eta[i]
-            v = eta_dot[i]
-            eta0[i] = q
-            eta_dot0[i] = v
-            g0 = ge[i] + gi[i]
-            aq[i] = E[i, 0] * q + E[i, 1] * v + G[i, 0] * g0 + G[i, 1] * (g1 - gi[i])
-            av[i] = E[i, 2] * q + E[i, 3] * v + G[i, 2] * g0 + G[i, 3] * (g1 - gi[i])
-            ge_prev[i] = ge[i]
+        else:
+            for i in range(nm):  # no history yet: the first step holds its force constant
+                ge_prev[i] = ge[i]
+        if n_act > 0:
+            _advance(eta, eta_dot, ge, ge_prev, gi, E, G, eta0, eta_dot0, aq, av)
+        else:
+            _advance_explicit(eta, eta_dot, ge, ge_prev, E, G, eta0, eta_dot0, aq, av)
         if n_act > 0:
             # (I - W kappa) z_{k+1} = rho^T a  on the active implicit coordinates.
             for a in range(n_act):
@@ -243,12 +302,12 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                 zend[act[a]] = rhs[a]
             _implicit_force(act, n_act, kappa, zend, irows, corr)
             for i in range(nm):
-                aq[i] += G[i, 1] * corr[i]
-                av[i] += G[i, 3] * corr[i]
+                aq[i] += G[1, i] * corr[i]
+                av[i] += G[3, i] * corr[i]
         for i in range(nm):
             eta[i] = aq[i]
             eta_dot[i] = av[i]
-        for r in range(n_proj):
+        for r in range(N_PROJ):
             y_prev[r] = y[r]
         for c in range(n_imp):
             kappa_prev[c] = kappa[c]

@@ -7,6 +7,11 @@ mode obeys  eta'' + 2 zeta w eta' + w^2 eta = g(t),  g = Phi^T (P0 + R).  Over a
 as the straight line g(s) = g_k + (g_k - g_{k-1}) s / h (exponential Adams-Bashforth 2: one force evaluation per
 step), and the oscillator is propagated exactly through the matrix exponential of the augmented system, so the
 retained modes impose no stability limit on h.
+
+Modes below the cutoff that nothing reaches or reads are dropped too: a mode whose shape is zero on every row
+the force law and the outputs use (``coupling_rows``: the projections and the torsion rows) and which the load
+P0 does not excite keeps its initial (zero) amplitude for ever. With the paper's shafts two torsion modes of the
+shaft ends at 16 kHz are of this kind.
 """
 
 from __future__ import annotations
@@ -25,28 +30,41 @@ class ModalBasis:
     shapes: np.ndarray  # (n_dof, nm) mass-normalised
     static_modal_force: np.ndarray  # (nm,) Phi^T P0
     cutoff_hz: float
+    uncoupled_dropped: int = 0  # modes below the cutoff left out because no force reaches them
+
+    # A mode counts as uncoupled when its coupling is below this fraction of the largest mode's.
+    UNCOUPLED_TOLERANCE = 1e-9
 
     @property
     def n_modes(self) -> int:
         return self.frequencies_hz.shape[0]
 
     @classmethod
-    def from_model(cls, model, cutoff_hz: float) -> "ModalBasis":
+    def from_model(cls, model, cutoff_hz: float, coupling_rows: np.ndarray | None = None) -> "ModalBasis":
+        """The modes at or below ``cutoff_hz`` (Hz); with ``coupling_rows`` (k x n_dof) those that neither these
+        rows nor the load P0 see are left out."""
         f_all = model.natural_frequencies()
         shapes_all = model.mode_shapes()
         keep = f_all <= cutoff_hz
         if not keep.any():
             raise ValueError(f"solver.modal_cutoff_hz = {cutoff_hz:g} Hz keeps no mode; the lowest flexible mode "
                              f"is at {f_all[0]:.1f} Hz")
+        dropped = 0
+        if coupling_rows is not None:
+            seen = np.abs(coupling_rows @ shapes_all[:, keep]).max(axis=0)
+            loaded = np.abs(shapes_all[:, keep].T @ model.P0)
+            coupled = (seen > cls.UNCOUPLED_TOLERANCE * seen.max()) | (loaded > cls.UNCOUPLED_TOLERANCE * loaded.max())
+            dropped = int((~coupled).sum())
+            keep[np.flatnonzero(keep)[~coupled]] = False
         f = f_all[keep]
         shapes = np.ascontiguousarray(shapes_all[:, keep])
         w = 2 * math.pi * f
         zeta = model.rayleigh_alpha / (2 * w) + model.rayleigh_beta * w / 2
-        return cls(f, zeta, shapes, shapes.T @ model.P0, cutoff_hz)
+        return cls(f, zeta, shapes, shapes.T @ model.P0, cutoff_hz, dropped)
 
     def propagators(self, step: float) -> tuple[np.ndarray, np.ndarray]:
-        """(E, G), each (nm, 4): [eta, eta'](h) = E [eta, eta'](0) + G [g0, g1] with g(s) = g0 + g1 s/h,
-        rows packed as (E00, E01, E10, E11)."""
+        """(E, G), each (nm, 4): [eta, eta'](h) = E [eta, eta'](0) + G [g0, g1] with g(s) = g0 + g1 s/h (step
+        h in s), rows packed as (E00, E01, E10, E11)."""
         nm = self.n_modes
         E = np.empty((nm, 4))
         G = np.empty((nm, 4))

@@ -83,21 +83,37 @@ class Simulator:
         self.max_speed_rpm = self.model.config["load"]["max_speed_rpm"]
         self.max_displacement = solver["max_displacement"]
         self.bound = np.full(N_PROJ, self.max_displacement)
-        self.basis = ModalBasis.from_model(self.model, self.cutoff_hz)
+        self.law = ForceLaw(self.model)
+        self.basis = ModalBasis.from_model(self.model, self.cutoff_hz, np.vstack([self.law.P, self.law.T]))
         self.sample_period = 1.0 / self.sample_rate_hz
         self.step = self.sample_period / self.substeps
         self.E, self.G = self.basis.propagators(self.step)
-        self.law = ForceLaw(self.model)
         self.rows = np.ascontiguousarray(self.law.P @ self.basis.shapes)
         self.torsion_rows = np.ascontiguousarray(self.law.T @ self.basis.shapes)
         # Modal vectors of the implicit coordinates (V0 . q12 and the 12 bearing translations) and their
         # coupling through the step's force-slope coefficient G1.
         w = np.array([self.law.mp[P_COS_PHI0], self.law.mp[P_SIN_PHI0], 1.0])
-        self.implicit_rows = np.ascontiguousarray(np.vstack([w @ self.rows[Y_A:Y_C + 1], self.rows[Y_BEARING:]]))
+        self.implicit_rows = np.ascontiguousarray(
+            np.vstack([w @ self.rows[Y_A:Y_C + 1], self.rows[Y_BEARING:Y_BEARING + 12]]))
         self.implicit_coupling = (self.implicit_rows * self.G[:, 1]) @ self.implicit_rows.T
+        # The kernel's copies: the mode axis zero-padded to a multiple of MODE_PADDING (whole vector
+        # iterations, no remainder loops) and the propagators stored per coefficient.
+        nm = self.basis.n_modes
+        self._n_padded = -(-nm // self.MODE_PADDING) * self.MODE_PADDING
+        pad = self._pad_modes
+        self._kernel_arrays = (pad(self.rows), pad(self.torsion_rows), pad(self.implicit_rows),
+                               pad(self.E.T), pad(self.G.T), pad(self.basis.static_modal_force))
         self.pinion_teeth = self.model.geometry.pinion_teeth
         self._speed = self._check_speed(speed_rpm if speed_rpm is not None else self.model.config["load"]["speed_rpm"])
         self.reset()
+
+    MODE_PADDING = 8
+
+    def _pad_modes(self, a: np.ndarray) -> np.ndarray:
+        """``a`` with its last (mode) axis zero-padded to the kernel's length."""
+        out = np.zeros(a.shape[:-1] + (self._n_padded,))
+        out[..., :a.shape[-1]] = a
+        return out
 
     # -- state ------------------------------------------------------------------------------------------------
     def reset(self, initial: str = "static") -> None:
@@ -107,9 +123,9 @@ class Simulator:
 
     def _reset(self, initial: str) -> None:
         nm = self.basis.n_modes
-        self.eta = np.zeros(nm)
-        self.eta_dot = np.zeros(nm)
-        self.ge_prev = np.zeros(nm)
+        # The kernel works on the padded vectors; eta, eta_dot and ge_prev are views of their retained modes.
+        self._modal_state = np.zeros((3, self._n_padded))
+        self.eta, self.eta_dot, self.ge_prev = (v[:nm] for v in self._modal_state)
         self.y_prev = np.zeros(N_PROJ)
         self.kappa_prev = np.zeros(13)
         self.clock = np.zeros(4)
@@ -207,11 +223,13 @@ class Simulator:
         self.clock[0] = t0
         saved = self.get_state()
         law = self.law
+        rows, trows, irows, E, G, g_static = self._kernel_arrays
+        eta, eta_dot, ge_prev = self._modal_state
         status, where, t_fail = kernel.run_chunk(
             n_samples, self.substeps, self.step, float(self.pinion_teeth), start, end,
-            self.rows, self.torsion_rows, self.implicit_rows, self.implicit_coupling, int(self.implicit_contacts),
-            self.eta, self.eta_dot, self.ge_prev, self.y_prev, self.kappa_prev, self.clock, self.E, self.G,
-            self.basis.static_modal_force, law.mp, law.table, law.bk, law.bc, law.bcl, self.bound,
+            rows, trows, irows, self.implicit_coupling, int(self.implicit_contacts),
+            eta, eta_dot, ge_prev, self.y_prev, self.kappa_prev, self.clock, E, G,
+            g_static, law.mp, law.table, law.bk, law.bc, law.bcl, self.bound,
             out, strobes)
         if status != kernel.STATUS_OK:
             self.set_state(saved)  # the failed chunk is discarded
@@ -242,7 +260,8 @@ class Simulator:
 
     # -- description --------------------------------------------------------------------------------------------
     def summary(self) -> dict:
-        return {"retained_modes": self.basis.n_modes, "modal_cutoff_hz": self.cutoff_hz,
+        return {"retained_modes": self.basis.n_modes, "uncoupled_modes_dropped": self.basis.uncoupled_dropped,
+                "modal_cutoff_hz": self.cutoff_hz,
                 "highest_retained_mode_hz": float(self.basis.frequencies_hz[-1]),
                 "step_s": self.step, "sample_rate_hz": self.sample_rate_hz, "substeps": self.substeps}
 
