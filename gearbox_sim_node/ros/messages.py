@@ -10,6 +10,7 @@ from __future__ import annotations
 import array
 import json
 import math
+import struct
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -56,6 +57,73 @@ def float64_array(rows: np.ndarray, row_label: str, column_names) -> Float64Mult
     data.frombytes(rows.tobytes())  # ~100x faster than assigning element by element
     msg.data = data
     return msg
+
+
+def _cdr_string(out: bytearray, text: str) -> None:
+    """Append a CDR string (uint32 length with the NUL, the bytes, NUL), then pad to 4 (body-relative)."""
+    raw = text.encode()
+    _pad(out, 4)
+    out += struct.pack("<I", len(raw) + 1) + raw + b"\0"
+
+
+def _pad(out: bytearray, alignment: int) -> None:
+    # CDR aligns relative to the body, which starts after the 4-byte encapsulation header.
+    out += b"\0" * (-(len(out) - 4) % alignment)
+
+
+def float64_table_cdr(rows: np.ndarray, row_label: str, column_names) -> bytes:
+    """The serialized Float64MultiArray of :func:`float64_array`, written directly: a few hundred header bytes
+    and the table's memory as it is. Byte for byte what ``serialize_message(float64_array(...))`` gives (tested),
+    without building a message object of thousands of floats (the node's hot path)."""
+    rows = np.ascontiguousarray(rows, dtype="<f8")
+    n, c = rows.shape
+    out = bytearray(b"\0\1\0\0")  # CDR, little endian
+    out += struct.pack("<I", 2)
+    for label, size, stride in ((row_label, n, n * c), (column_label(column_names), c, c)):
+        _cdr_string(out, label)
+        _pad(out, 4)
+        out += struct.pack("<II", size, stride)
+    _pad(out, 4)
+    out += struct.pack("<II", 0, n * c)  # data_offset, then the length of data
+    _pad(out, 8)
+    return bytes(out) + rows.tobytes()
+
+
+def _cdr_header(out: bytearray, t_ns: int, frame_id: str) -> None:
+    """std_msgs/Header: stamp (int32 sec, uint32 nanosec), frame_id."""
+    _pad(out, 4)
+    out += struct.pack("<iI", t_ns // 1_000_000_000, t_ns % 1_000_000_000)
+    _cdr_string(out, frame_id)
+
+
+def _cdr_doubles(out: bytearray, values) -> None:
+    _pad(out, 4)
+    out += struct.pack("<I", len(values))
+    _pad(out, 8)  # even for an empty sequence, as rclpy's serialiser does
+    out += struct.pack(f"<{len(values)}d", *values)
+
+
+def joint_state_cdr(t_ns: int, frame_id: str, names, position, velocity) -> bytes:
+    """A serialized sensor_msgs/JointState with no efforts (what deserialises to the same message as rclpy's)."""
+    out = bytearray(b"\0\1\0\0")
+    _cdr_header(out, t_ns, frame_id)
+    _pad(out, 4)
+    out += struct.pack("<I", len(names))
+    for name in names:
+        _cdr_string(out, name)
+    _cdr_doubles(out, position)
+    _cdr_doubles(out, velocity)
+    _cdr_doubles(out, ())
+    return bytes(out)
+
+
+def wrench_stamped_cdr(t_ns: int, frame_id: str, force, torque=(0.0, 0.0, 0.0)) -> bytes:
+    """A serialized geometry_msgs/WrenchStamped."""
+    out = bytearray(b"\0\1\0\0")
+    _cdr_header(out, t_ns, frame_id)
+    _pad(out, 8)
+    out += struct.pack("<6d", *force, *torque)
+    return bytes(out)
 
 
 def table_from_message(msg) -> tuple[list[str], np.ndarray]:
@@ -105,8 +173,7 @@ class BatchedBuilder:
         return [self._message(rows)]
 
     def _message(self, rows):
-        msg = float64_array(rows, "samples", self.spec.column_names)
-        return self.spec.topic, time_ns(rows[0, 0]), serialize_message(msg)
+        return self.spec.topic, time_ns(rows[0, 0]), float64_table_cdr(rows, "samples", self.spec.column_names)
 
 
 class StrobeBuilder:
@@ -119,8 +186,7 @@ class StrobeBuilder:
         if not len(strobe_time):
             return []
         rows = np.column_stack([strobe_time, strobe_data])
-        return [(self.spec.topic, time_ns(strobe_time[0]),
-                 serialize_message(float64_array(rows, "strobes", self.spec.column_names)))]
+        return [(self.spec.topic, time_ns(strobe_time[0]), float64_table_cdr(rows, "strobes", self.spec.column_names))]
 
     def flush(self):
         return []
@@ -139,27 +205,19 @@ class DecimatedBuilder:
         out = []
         for i in range(start, len(time), d):
             t_ns = time_ns(time[i])
-            msg = self._joint_state(t_ns, data[i]) if self.spec.kind == "joint_state" else self._wrench(t_ns, data[i])
-            out.append((self.spec.topic, t_ns, serialize_message(msg)))
+            out.append((self.spec.topic, t_ns, self._joint_state(t_ns, data[i]) if self.spec.kind == "joint_state"
+                        else self._wrench(t_ns, data[i])))
         return out
 
-    def _joint_state(self, t_ns, row):
-        msg = JointState()
-        msg.header.stamp = stamp(t_ns)
-        msg.header.frame_id = self.spec.frame_id
-        msg.name = list(JOINT_NAMES)
-        msg.position = [float(row[sg.COL_PINION_TORSION]), float(row[sg.COL_WHEEL_TORSION])]
+    def _joint_state(self, t_ns, row) -> bytes:
         omega = 2.0 * math.pi * float(row[sg.COL_SPEED]) / 60.0
-        msg.velocity = [omega, -omega / self.gear_ratio]  # nominal rigid-body speeds (the wheel turns the other way)
-        return msg
+        return joint_state_cdr(t_ns, self.spec.frame_id, JOINT_NAMES,
+                               (float(row[sg.COL_PINION_TORSION]), float(row[sg.COL_WHEEL_TORSION])),
+                               (omega, -omega / self.gear_ratio))  # nominal rigid-body speeds (the wheel turns the other way)
 
-    def _wrench(self, t_ns, row):
-        msg = WrenchStamped()
-        msg.header.stamp = stamp(t_ns)
-        msg.header.frame_id = self.spec.frame_id
+    def _wrench(self, t_ns, row) -> bytes:
         i = sg.CHANNEL_INDEX["mesh_force_x"]
-        msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z = (float(v) for v in row[i:i + 3])
-        return msg
+        return wrench_stamped_cdr(t_ns, self.spec.frame_id, [float(v) for v in row[i:i + 3]])
 
     def flush(self):
         return []
