@@ -4,18 +4,30 @@ are zero.)"""
 
 from __future__ import annotations
 
+import array
+
 import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from gearbox_sim_node import signals as sg
-from gearbox_sim_node.ros.messages import (JOINT_NAMES, float64_array, float64_table_cdr, joint_state_cdr, stamp,
+from gearbox_sim_node.ros.messages import (JOINT_NAMES, column_label, float64_table_cdr, joint_state_cdr, stamp,
                                            wrench_stamped_cdr)
 
 NAMES = [c.name for c in sg.CHANNELS]
+
+
+def float64_array(rows: np.ndarray, row_label: str, column_names) -> Float64MultiArray:
+    """The reference: the same table built as an rclpy message object."""
+    n, c = rows.shape
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=row_label, size=n, stride=n * c),
+                      MultiArrayDimension(label=column_label(column_names), size=c, stride=c)]
+    msg.data = array.array("d", rows.ravel())
+    return msg
 
 
 @pytest.mark.parametrize("n_rows", [1, 3, 1000])

@@ -7,7 +7,6 @@ packages and ``rclpy.serialization`` only: no node, no ``rclpy.init``.
 
 from __future__ import annotations
 
-import array
 import json
 import math
 import struct
@@ -15,11 +14,9 @@ import struct
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import WrenchStamped
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+from std_msgs.msg import String
 
 from .. import signals as sg
 from .topics import TopicSpec
@@ -46,19 +43,6 @@ def parse_column_label(label: str) -> list[str]:
     return [part.split("[", 1)[0] for part in label.split(",")]
 
 
-def float64_array(rows: np.ndarray, row_label: str, column_names) -> Float64MultiArray:
-    """A row-major (n, c) table with its dimensions named: rows, then the columns' names and units."""
-    rows = np.ascontiguousarray(rows, dtype=np.float64)
-    n, c = rows.shape
-    msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=row_label, size=n, stride=n * c),
-                      MultiArrayDimension(label=column_label(column_names), size=c, stride=c)]
-    data = array.array("d")
-    data.frombytes(rows.tobytes())  # ~100x faster than assigning element by element
-    msg.data = data
-    return msg
-
-
 def _cdr_string(out: bytearray, text: str) -> None:
     """Append a CDR string (uint32 length with the NUL, the bytes, NUL), then pad to 4 (body-relative)."""
     raw = text.encode()
@@ -72,9 +56,11 @@ def _pad(out: bytearray, alignment: int) -> None:
 
 
 def float64_table_cdr(rows: np.ndarray, row_label: str, column_names) -> bytes:
-    """The serialized Float64MultiArray of :func:`float64_array`, written directly: a few hundred header bytes
-    and the table's memory as it is. Byte for byte what ``serialize_message(float64_array(...))`` gives (tested),
-    without building a message object of thousands of floats (the node's hot path)."""
+    """A serialized std_msgs/Float64MultiArray of a row-major (n, c) table with its dimensions named: rows
+    (``row_label``), then the columns' names and units (:func:`column_label`). Written directly, a few hundred
+    header bytes and the table's memory as it is, without building a message object of thousands of floats (the
+    node's hot path). rclpy reads it back as the message it would build itself (tested); only the padding bytes,
+    which rclpy leaves uninitialised, differ (ours are zero)."""
     rows = np.ascontiguousarray(rows, dtype="<f8")
     n, c = rows.shape
     out = bytearray(b"\0\1\0\0")  # CDR, little endian

@@ -153,21 +153,6 @@ def _advance(eta, eta_dot, ge, ge_prev, gi, E, G, eta0, eta_dot0, aq, av):
         ge_prev[i] = ge[i]
 
 
-@njit(cache=True, fastmath=True, error_model="numpy")
-def _advance_explicit(eta, eta_dot, ge, ge_prev, E, G, eta0, eta_dot0, aq, av):
-    """:func:`_advance` with no implicit spring active (gi = 0)."""
-    for i in range(eta.shape[0]):
-        q = eta[i]
-        v = eta_dot[i]
-        eta0[i] = q
-        eta_dot0[i] = v
-        g0 = ge[i]
-        g1 = ge[i] - ge_prev[i]
-        aq[i] = E[0, i] * q + E[1, i] * v + G[0, i] * g0 + G[1, i] * g1
-        av[i] = E[2, i] * q + E[3, i] * v + G[2, i] * g0 + G[3, i] * g1
-        ge_prev[i] = ge[i]
-
-
 @njit(cache=True, nogil=True, error_model="numpy")  # nogil: the node records while it runs
 def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_end_rpm,
               rows, trows, irows, W, implicit, eta, eta_dot, ge_prev, y_prev, kappa_prev, clock, E, G, g_static,
@@ -194,6 +179,7 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     tors = np.empty(2)
     ge = np.empty(nm)
     gi = np.zeros(nm)
+    gi_live = False
     aq = np.empty(nm)
     av = np.empty(nm)
     corr = np.empty(nm)
@@ -263,8 +249,9 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                 if kappa[1 + j] != 0.0:
                     Q[Y_BEARING + j] -= kappa[1 + j] * z[1 + j]
         _modal_force(rows, Q, g_static, ge)
-        if n_act > 0:
+        if n_act > 0 or gi_live:  # gi stays zero while no spring is active
             _implicit_force(act, n_act, kappa, z, irows, gi)
+        gi_live = n_act > 0
         if has_prev:
             # Keep the explicit history consistent when a spring moved between the explicit and implicit parts.
             changed = False
@@ -282,10 +269,7 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
         else:
             for i in range(nm):  # no history yet: the first step holds its force constant
                 ge_prev[i] = ge[i]
-        if n_act > 0:
-            _advance(eta, eta_dot, ge, ge_prev, gi, E, G, eta0, eta_dot0, aq, av)
-        else:
-            _advance_explicit(eta, eta_dot, ge, ge_prev, E, G, eta0, eta_dot0, aq, av)
+        _advance(eta, eta_dot, ge, ge_prev, gi, E, G, eta0, eta_dot0, aq, av)
         if n_act > 0:
             # (I - W kappa) z_{k+1} = rho^T a  on the active implicit coordinates.
             for a in range(n_act):
