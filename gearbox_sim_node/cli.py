@@ -196,6 +196,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--node", action="store_true",
                    help="the ROS node's real-time factor (all topics to a subscriber, recording on) beside the "
                         "bare kernel's at 8000 r/min, and its pacing at real_time_factor 1")
+    p.add_argument("--kernel-cpu", type=int, default=None,
+                   help="with --node: the CPU both kernels are pinned to (default: the last CPU of this process; "
+                        "-1: not pinned)")
 
     p = sub.add_parser("listen", help="subscribe to the node's topics and report message counts")
     p.add_argument("--duration", type=float, default=10.0, help="wall seconds to listen")
@@ -260,7 +263,7 @@ def _ros_command(args) -> int:
             from .ros.bench import node_bench
 
             r = node_bench(sim_s=1.0 if args.quick else 2.0, rounds=3 if args.quick else 5,
-                           log=None if args.json else print)
+                           log=None if args.json else print, kernel_cpu=args.kernel_cpu)
             if args.json:
                 print(json.dumps(r, indent=2))
             else:
@@ -268,7 +271,9 @@ def _ros_command(args) -> int:
                                   ("with_subscriber", "the same, with a subscriber to every topic in another "
                                                       "process")):
                     x = r[key]
-                    print(f"{text}: node / kernel real-time factor at {r['speed_rpm']:g} r/min ({r['case']}) "
+                    where = f"both kernels on CPU {r['kernel_cpu']}" if r["kernel_cpu"] >= 0 else "not pinned"
+                    print(f"{text}: node / kernel real-time factor at {r['speed_rpm']:g} r/min ({r['case']}, "
+                          f"{where}) "
                           f"median ratio {x['median_ratio']:.2f} (best node {x['best_node_rtf']:.2f}x, best kernel "
                           f"{x['best_kernel_rtf']:.2f}x)")
                 print(f"real_time_factor 1 kept pace at every speed: {all(p['kept_pace'] for p in r['pacing'])}")

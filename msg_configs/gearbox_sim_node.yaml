@@ -15,3 +15,4 @@ gearbox_sim_node:
     compression: none           # MCAP chunk compression: none (fastest, as rosbag2's default) | lz4 | zstd (smallest)
     exit_after_command: false   # shut down once the first command's program has finished (headless jobs)
     max_sim_time_s: 0.0         # shut down at this simulated time; 0 = run until stopped
+    kernel_cpu: -1              # pin the simulation thread to this CPU (Linux), e.g. an isolated core; -1 = not pinned

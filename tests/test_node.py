@@ -435,6 +435,7 @@ def test_a_killed_node_leaves_a_readable_file_up_to_its_last_written_chunk(tmp_p
     ({"model.case": "sideways"}, "model.case"),
     ({"topics_file": "/no/such/topics.yaml"}, "topics file not found"),
     ({"shafts.elements": 7}, "shafts.elements"),
+    ({"kernel_cpu": 4000}, "kernel_cpu"),
 ])
 def test_a_bad_start_up_parameter_exits_with_a_clear_error(tmp_path, params, fragment):
     node = NodeProcess(tmp_path, params, domain_id=fresh_domain())
@@ -448,7 +449,7 @@ def test_params_file_and_model_overrides_reach_the_recording(tmp_path):
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump({"gearbox_sim_node": {"ros__parameters": {
         "model.case": "uncoupled", "mesh.half_backlash": 4.0e-6, "record_idle": True, "max_sim_time_s": 0.3,
-        "real_time_factor": 0.0}}}))
+        "real_time_factor": 0.0, "kernel_cpu": 0}}}))
     node = NodeProcess(tmp_path, {}, extra_args=["--params-file", str(params)], domain_id=fresh_domain())
     assert node.wait(60) == 0, node.log()
     (path,) = node.bags()
@@ -456,6 +457,7 @@ def test_params_file_and_model_overrides_reach_the_recording(tmp_path):
     assert rec.metadata["case"] == "uncoupled"
     assert rec.config["mesh"]["half_backlash"] == 4.0e-6
     assert json.loads(rec.metadata["settings"])["max_sim_time_s"] == 0.3
+    assert json.loads(rec.metadata["settings"])["kernel_cpu"] == 0
 
 
 def test_a_blow_up_is_reported_and_nothing_non_finite_is_published(tmp_path):

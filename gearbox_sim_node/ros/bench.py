@@ -3,16 +3,21 @@
 * Throughput: the node at ``real_time_factor`` 0, 8000 r/min, coupled case, every topic published to a
   subscriber in another process (``gearbox-sim listen``) and recording on, against the bare kernel stepping the
   same chunks in the same process. The two alternate, several rounds, so that the machine's drift hits both.
+  Both run the kernel on the same CPU: the node's simulation thread is pinned there (its ``kernel_cpu``
+  setting) and so is the thread that times the bare kernel. On a VM whose CPUs run at different speeds from
+  minute to minute, an unpinned comparison measures which CPU each landed on as much as the node.
 * Pacing: at ``real_time_factor`` 1, for each speed, the largest lag of the simulated time behind the wall
   clock (beyond the one chunk the pacing holds back by design) over a few wall seconds.
 """
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import rclpy
 from rclpy.context import Context
@@ -21,6 +26,7 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from ..blas import one_blas_thread
+from ..model.config import ConfigError
 from ..solver.stream import make_simulator
 from .node import GearboxSimNode
 
@@ -31,11 +37,21 @@ def _node(context, bag_dir, **params):
 
 
 def _spin_sim_seconds(executor, node, sim_s) -> float:
-    """Wall seconds for the node to advance ``sim_s`` of simulated time."""
+    """Wall seconds for the node to advance ``sim_s`` of simulated time (at least)."""
     t0, s0 = time.perf_counter(), node.session.time
     while node.session.time < s0 + sim_s:
         executor.spin_once(timeout_sec=0.1)
     return time.perf_counter() - t0
+
+
+def _node_window(executor, node, sim_s) -> tuple[float, float]:
+    """(simulated s, wall s) of one node window: run until ``sim_s`` is computed or in flight, then wait for the
+    worker, so that the next window (or the bare kernel, on the same CPU) starts with the kernel idle."""
+    t0, s0 = time.perf_counter(), node.session.time
+    while node.session.time < s0 + sim_s:
+        executor.spin_once(timeout_sec=0.1)
+    node.session.wait_idle()
+    return node.session.time - s0, time.perf_counter() - t0
 
 
 def _kernel_seconds(sim, sim_s, chunk) -> float:
@@ -46,13 +62,36 @@ def _kernel_seconds(sim, sim_s, chunk) -> float:
     return (time.perf_counter() - t0) * sim_s / (n * chunk / sim.sample_rate_hz)
 
 
-def _rounds(executor, node, kernel, sim_s, rounds, label, log) -> list[dict]:
+def default_kernel_cpu() -> int:
+    """The CPU the benchmark pins the kernel to: the last one this process may use (-1 where none can be set)."""
+    if not hasattr(os, "sched_getaffinity"):
+        return -1
+    return max(os.sched_getaffinity(0))
+
+
+def _pinned_thread(cpu: int) -> ThreadPoolExecutor:
+    """One thread pinned to ``cpu`` (not pinned for -1), to time the bare kernel where the node's kernel runs."""
+    return ThreadPoolExecutor(max_workers=1, initializer=(lambda: os.sched_setaffinity(0, {cpu})) if cpu >= 0
+                              else None)
+
+
+# The VM's CPUs change speed within a second, so a round alternates short windows of the two (WINDOWS of
+# 1/WINDOWS of the round's simulated time each) and compares their sums: both see the same mix of speeds.
+WINDOWS = 8
+
+
+def _rounds(executor, node, kernel, sim_s, rounds, label, log, kernel_thread) -> list[dict]:
     chunk = node.session.chunk_samples
     out = []
     for r in range(rounds):
-        k_wall = _kernel_seconds(kernel, sim_s, chunk)
-        n_wall = _spin_sim_seconds(executor, node, sim_s)
-        row = {"kernel_rtf": sim_s / k_wall, "node_rtf": sim_s / n_wall}
+        k_sim = k_wall = n_sim = n_wall = 0.0
+        for _ in range(WINDOWS):
+            k_wall += kernel_thread.submit(_kernel_seconds, kernel, sim_s / WINDOWS, chunk).result()
+            k_sim += sim_s / WINDOWS
+            s, w = _node_window(executor, node, sim_s / WINDOWS)
+            n_sim += s
+            n_wall += w
+        row = {"kernel_rtf": k_sim / k_wall, "node_rtf": n_sim / n_wall}
         row["ratio"] = row["node_rtf"] / row["kernel_rtf"]
         out.append(row)
         if log:
@@ -68,37 +107,47 @@ def _summary(rows: list[dict]) -> dict:
 
 
 def node_bench(speed_rpm: float = 8000.0, sim_s: float = 2.0, rounds: int = 3,
-               pace_speeds=(1000.0, 4000.0, 8000.0, 10000.0), pace_wall_s: float = 3.0, log=print) -> dict:
+               pace_speeds=(1000.0, 4000.0, 8000.0, 10000.0), pace_wall_s: float = 3.0, log=print,
+               kernel_cpu: int | None = None) -> dict:
     """Throughput without and with an external subscriber, then pacing at real_time_factor 1 (see the module).
+    ``kernel_cpu``: where both kernels run (default :func:`default_kernel_cpu`; -1: not pinned).
     DDS stays on loopback unless the caller's environment says otherwise (the listener inherits it)."""
-    import os  # noqa: PLC0415
-
+    kernel_cpu = default_kernel_cpu() if kernel_cpu is None else int(kernel_cpu)
+    allowed = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    if kernel_cpu < -1 or (kernel_cpu >= 0 and kernel_cpu not in allowed):
+        raise ConfigError(f"--kernel-cpu: got {kernel_cpu}; accepted: -1 (not pinned) or one of this process's "
+                          f"CPUs {allowed}")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     context = Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    result = {"speed_rpm": speed_rpm, "case": None}
+    result = {"speed_rpm": speed_rpm, "case": None, "kernel_cpu": kernel_cpu}
     listener = None
+    kernel_thread = _pinned_thread(kernel_cpu)
     try:
         with tempfile.TemporaryDirectory() as bag_dir, one_blas_thread():
-            node = _node(context, bag_dir, real_time_factor=0.0, record_idle=True,
+            node = _node(context, bag_dir, real_time_factor=0.0, record_idle=True, kernel_cpu=kernel_cpu,
                          **{"load.speed_rpm": float(speed_rpm)})
             result["case"] = node.session.sim.model.case
             executor = SingleThreadedExecutor(context=context)
             executor.add_node(node)
             kernel = make_simulator(node.session.sim.model, speed_rpm=speed_rpm)
-            kernel.run(node.session.chunk_samples)  # warm-up
+            kernel_thread.submit(kernel.run, node.session.chunk_samples).result()  # warm-up
             _spin_sim_seconds(executor, node, 0.2)
             # 1. every topic published and recorded, nobody subscribed: the node's own cost
-            result["no_subscriber"] = _summary(_rounds(executor, node, kernel, sim_s, rounds, "no subscriber", log))
+            result["no_subscriber"] = _summary(_rounds(executor, node, kernel, sim_s, rounds, "no subscriber", log,
+                                                       kernel_thread))
             # 2. the same with a subscriber to every topic in another process (it shares the two cores)
             listener = subprocess.Popen([sys.executable, "-m", "gearbox_sim_node.cli", "listen", "--duration",
                                          "600", "--count-only"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            others = set(allowed) - {kernel_cpu}
+            if kernel_cpu >= 0 and others:
+                os.sched_setaffinity(listener.pid, others)  # the kernel's CPU stays the simulation's own
             end = time.monotonic() + 30.0
             while time.monotonic() < end and any(p.get_subscription_count() == 0 for p in node._pubs.values()):
                 executor.spin_once(timeout_sec=0.05)
             matched = all(p.get_subscription_count() > 0 for p in node._pubs.values())
             result["with_subscriber"] = _summary(_rounds(executor, node, kernel, sim_s, rounds,
-                                                         "subscriber in another process", log))
+                                                         "subscriber in another process", log, kernel_thread))
             result["with_subscriber"]["subscriber_matched"] = matched
             node.finish("benchmark end", publish=True)
             result["recorded_bytes"] = sum(p.stat().st_size for p in node.session.files)
@@ -107,7 +156,7 @@ def node_bench(speed_rpm: float = 8000.0, sim_s: float = 2.0, rounds: int = 3,
             node.destroy_node()
             pace = []
             for speed in pace_speeds:
-                node = _node(context, bag_dir, real_time_factor=1.0, record_idle=True,
+                node = _node(context, bag_dir, real_time_factor=1.0, record_idle=True, kernel_cpu=kernel_cpu,
                              **{"load.speed_rpm": float(speed)})
                 executor.add_node(node)
                 t_end = time.monotonic() + pace_wall_s
@@ -126,6 +175,7 @@ def node_bench(speed_rpm: float = 8000.0, sim_s: float = 2.0, rounds: int = 3,
                 node.destroy_node()
             result["pacing"] = pace
     finally:
+        kernel_thread.shutdown()
         if listener is not None:
             listener.terminate()
             listener.wait(10)

@@ -33,6 +33,8 @@ NODE_SETTINGS: dict[str, Param] = {
     "compression": Param("str", "", "MCAP chunk compression", choices=("zstd", "lz4", "none")),
     "exit_after_command": Param("bool", "", "shut down once the first command's program has finished"),
     "max_sim_time_s": Param("float", "s", "shut down at this simulated time; 0: run until stopped", low=0.0),
+    "kernel_cpu": Param("int", "", "CPU the simulation thread is pinned to (Linux); -1: not pinned",
+                        low=-1, high=4095),
 }
 
 # Safe to change at run time (the simulator is rebuilt around the current state at a chunk boundary).

@@ -13,6 +13,8 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import time as _time
+from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import wait as wait_for
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -70,7 +72,8 @@ class Window:
 
 class StreamSession:
     def __init__(self, sim, topics: TopicMap, *, bag_dir: str | Path = "bags", chunk_samples: int = 1000,
-                 compression: str = "zstd", record_idle: bool = False, settings: dict | None = None):
+                 compression: str = "zstd", record_idle: bool = False, settings: dict | None = None,
+                 kernel_cpu: int = -1):
         self.sim = sim
         self.topics = topics
         self.bag_dir = Path(bag_dir)
@@ -84,6 +87,8 @@ class StreamSession:
         self.files: list[Path] = []
         self.halted: str | None = None  # reason, after a blow-up
         self._ready = None  # (markers, chunk) computed, not yet sent
+        self._inflight = None  # (future, markers, end time) of the chunk the worker is computing
+        self.kernel_cpu = int(kernel_cpu)  # the CPU the worker thread is pinned to; -1: not pinned
         self._pool = None
         self.published_time = sim.time  # end of the last chunk sent, s
         self.window = Window(sim_start=sim.time)  # reset by status_entries
@@ -99,10 +104,6 @@ class StreamSession:
         self.events_topic = self.topics.one("events").topic
         self.clock_topic = self.topics.one("clock").topic
         self.status_topic = self.topics.one("status").topic
-
-    @property
-    def time(self) -> float:
-        return self.sim.time
 
     @property
     def chunk_duration(self) -> float:
@@ -158,8 +159,19 @@ class StreamSession:
         self._open_bag(label, program.describe())
         return out
 
+    @property
+    def computing(self) -> bool:
+        """A chunk is in flight (computing in the worker, or computed and not collected yet)."""
+        return self._inflight is not None
+
+    def wait_idle(self) -> None:
+        """Wait until the worker has finished the chunk in flight (which stays to be sent by the next step)."""
+        if self._inflight is not None:
+            wait_for([self._inflight[0]])
+
     def reconfigure(self, overrides: dict) -> list:
         """Swap in a simulator with changed parameters (raises ConfigError, leaving everything as it was)."""
+        self.wait_idle()  # the new simulator starts from this one's state
         new = self.sim.reconfigured(overrides)
         out: list = []
         self._flush_ready(out)
@@ -169,9 +181,12 @@ class StreamSession:
         return out
 
     # -- running -----------------------------------------------------------------------------------------------
-    # A step runs in two halves: the kernel computes a chunk (numba, without the GIL) and the messages of the
-    # previous chunk are built, recorded and published meanwhile. ``self._ready`` holds a computed chunk whose
-    # messages are not out yet; commands and parameter changes flush it first, into the file it belongs to.
+    # A step runs in two halves: the kernel computes a chunk (numba, without the GIL) while the messages of the
+    # previous chunk are built, recorded and published. With ``overlap`` a step leaves the next chunk computing
+    # in a worker thread when it returns (``self._inflight``), so that the caller's publishing and everything up
+    # to the next step run beside the kernel too. ``self._ready`` holds a computed chunk whose messages are not
+    # out yet. Commands, parameter changes and the end flush both first (``_flush_ready``), in order, into the
+    # file they belong to; nothing touches the simulator while a chunk is in flight.
     def _plan(self):
         """The next segment (n_samples, speed_end, markers at its start); None when the program has ended."""
         if self.program is None:
@@ -186,13 +201,35 @@ class StreamSession:
             markers = markers + self.program.after_segment(self.sim, chunk.strobe_time)
         return markers, chunk
 
+    @property
+    def time(self) -> float:
+        """Simulated time at the end of what has been computed or is being computed, s."""
+        return self._inflight[2] if self._inflight is not None else self.sim.time
+
+    def _collect(self, out: list) -> bool:
+        """Wait for the chunk in flight (if any) and make it the ready one; False if it diverged."""
+        if self._inflight is None:
+            return True
+        future, markers, _ = self._inflight
+        self._inflight = None
+        try:
+            self._ready = self._computed(markers, future.result())
+        except SimulationDiverged as exc:
+            self._diverged(exc, out)
+            return False
+        return True
+
     def step(self, overlap: bool = False) -> list[tuple[str, bytes]]:
         """Advance one segment; return ``(topic, bytes)`` of everything to publish, in order. With ``overlap``
-        the next chunk is computed in a worker thread while this one's messages are made (one chunk pipelined)."""
+        the next chunk is left computing in a worker thread (one chunk pipelined); without it, a chunk still in
+        flight from an overlapped step is the one sent."""
         out: list = []
         if self.halted:
             return out
-        if self._ready is None:
+        if not overlap:
+            if self._inflight is not None:
+                self._flush_ready(out)
+                return out
             plan = self._plan()
             if plan is None:
                 self._finish_program(out)
@@ -202,53 +239,56 @@ class StreamSession:
             except SimulationDiverged as exc:
                 self._diverged(exc, out)
                 return out
-            if not overlap:
-                self._flush_ready(out)
+            self._flush_ready(out)
+            return out
+        if not self._collect(out):
+            return out
+        if self._ready is None:  # nothing computed yet: the first chunk runs here
+            plan = self._plan()
+            if plan is None:
+                self._finish_program(out)
                 return out
-        # a chunk is ready: start the next one, then send the ready one
+            try:
+                self._ready = self._computed(plan[2], self.sim.run(plan[0], plan[1]))
+            except SimulationDiverged as exc:
+                self._diverged(exc, out)
+                return out
         plan = self._plan()
         if plan is None:
             self._flush_ready(out)
             self._finish_program(out)
             return out
-        if overlap:
-            future = self._worker().submit(self.sim.run, plan[0], plan[1])
-            failed = None
-            try:
-                self._flush_ready(out)
-            finally:
-                # even if sending failed, the chunk being computed is kept for the next flush (or close)
-                try:
-                    self._ready = self._computed(plan[2], future.result())
-                except SimulationDiverged as exc:
-                    failed = exc
-            if failed is not None:
-                self._diverged(failed, out)
-            return out
-        self._flush_ready(out)
-        try:
-            chunk = self.sim.run(plan[0], plan[1])
-        except SimulationDiverged as exc:
-            self._diverged(exc, out)
-            return out
-        self._ready = self._computed(plan[2], chunk)
-        self._flush_ready(out)  # without overlap, nothing stays pending
+        end = self.sim.time + plan[0] * self.sim.sample_period
+        self._inflight = (self._worker().submit(self.sim.run, plan[0], plan[1]), plan[2], end)
+        self._emit_ready(out)
         return out
 
     def _worker(self):
         if self._pool is None:
             import sys  # noqa: PLC0415
-            from concurrent.futures import ThreadPoolExecutor  # noqa: PLC0415
 
-            # The kernel runs without the GIL but needs it back to return: with Python's default 5 ms switch
-            # interval it would wait behind the message building for up to 5 ms per chunk (measured: the
+            # The kernel runs without the GIL but needs it to start and to return: with Python's default 5 ms
+            # switch interval it would wait behind the message building for up to 5 ms per chunk (measured: the
             # kernel ran at half speed). 0.5 ms hands the GIL over promptly.
             sys.setswitchinterval(min(sys.getswitchinterval(), 0.0005))
 
-            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="gearbox_kernel")
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="gearbox_kernel",
+                                            initializer=self._pin_worker)
         return self._pool
 
+    def _pin_worker(self) -> None:
+        if self.kernel_cpu >= 0:
+            import os  # noqa: PLC0415
+
+            os.sched_setaffinity(0, {self.kernel_cpu})  # pid 0: this (the worker) thread only
+
     def _flush_ready(self, out: list) -> None:
+        """Send the ready chunk, then wait for the one in flight and send it: afterwards the simulator is idle."""
+        self._emit_ready(out)
+        if self._collect(out):
+            self._emit_ready(out)
+
+    def _emit_ready(self, out: list) -> None:
         if self._ready is None:
             return
         markers, chunk = self._ready

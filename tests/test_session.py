@@ -1,0 +1,91 @@
+"""The streaming session's pipelining: a chunk left computing in the worker between steps changes nothing
+that is sent or recorded, in order, across commands, parameter changes and the end."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from gearbox_sim_node.model.config import load_config
+from gearbox_sim_node.record import BagReader
+from gearbox_sim_node.ros.session import StreamSession
+from gearbox_sim_node.ros.topics import load_topics
+from gearbox_sim_node.solver.programs import RunUp
+from gearbox_sim_node.solver.stream import make_simulator
+
+CHUNK = 200  # samples: 10 ms
+
+
+def _session(tmp_path, fidelity="lumped", **kwargs):
+    sim = make_simulator(load_config(overrides={"model.fidelity": fidelity}), speed_rpm=3000.0)
+    return StreamSession(sim, load_topics(), bag_dir=tmp_path, chunk_samples=CHUNK, compression="none",
+                         record_idle=True, **kwargs)
+
+
+def _script(session, overlap: bool) -> list[tuple[str, bytes]]:
+    """Idle, a run-up command, a live parameter change, past the end of the run-up, then the end: everything
+    sent. Steps go on to the first segment end at or after each mark (computed time, the chunk in flight
+    included). A pipelined step adds one segment (two when nothing is in flight yet), so near a mark it steps
+    without overlap; a chunk is often still in flight when the command arrives."""
+    out = []
+    chunk_s = session.chunk_duration
+
+    def run_until(t_s):
+        while session.time < t_s - 1e-12:
+            room = t_s - session.time + 1e-12
+            piped = overlap and room >= (1 if session.computing else 2) * chunk_s
+            out.extend(session.step(overlap=piped))
+
+    session.in_flight_at_calls = []
+
+    def call(method, *args):
+        session.in_flight_at_calls.append(session.computing)
+        out.extend(method(*args))
+
+    run_until(0.03)
+    call(session.start, RunUp(3600.0, 20000.0, 0.005), "runup")
+    run_until(0.095)
+    call(session.reconfigure, {"mesh.half_backlash": 3.0e-6})
+    run_until(0.195)
+    call(session.close)
+    return out
+
+
+@pytest.mark.parametrize("fidelity", ["lumped", "fe"])
+def test_pipelined_steps_send_and_record_the_same_messages(tmp_path, fidelity):
+    serial = _script(_session(tmp_path / "serial", fidelity), overlap=False)
+    piped_session = _session(tmp_path / "piped", fidelity)
+    piped = _script(piped_session, overlap=True)
+    # markers carry no wall time, so every message is equal byte for byte, in the same order
+    assert [t for t, _ in piped] == [t for t, _ in serial]
+    assert piped == serial
+    files = [sorted((tmp_path / d).glob("*.mcap")) for d in ("serial", "piped")]
+    assert len(files[0]) == len(files[1]) == 3  # idle session, run-up, idle session after it
+    assert piped_session.in_flight_at_calls == [True, True, True]  # the command, the change and the end
+    for a, b in zip(*files):
+        with BagReader(a) as ra, BagReader(b) as rb:
+            assert list(ra.messages()) == list(rb.messages())
+
+
+def test_session_time_counts_the_chunk_in_flight(tmp_path):
+    session = _session(tmp_path)
+    period = session.sim.sample_period
+    session.step(overlap=True)  # the first chunk computed here, the second left in flight
+    assert session.time == pytest.approx(2 * CHUNK * period, rel=1e-12)
+    session.wait_idle()
+    assert session.sim.time == pytest.approx(2 * CHUNK * period, rel=1e-12)
+    out = session.step(overlap=False)  # sends the chunk that was in flight, computes nothing more
+    assert session.time == pytest.approx(2 * CHUNK * period, rel=1e-12)
+    assert session.published_time == pytest.approx(2 * CHUNK * period, rel=1e-12)
+    assert out
+    session.close()
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="CPU pinning is Linux only")
+def test_the_worker_thread_is_pinned_to_kernel_cpu(tmp_path):
+    cpu = max(os.sched_getaffinity(0))
+    session = _session(tmp_path, kernel_cpu=cpu)
+    assert session._worker().submit(os.sched_getaffinity, 0).result() == {cpu}
+    assert os.sched_getaffinity(0) != {cpu} or len(os.sched_getaffinity(0)) == 1  # the caller is left alone
+    session.close()
