@@ -117,12 +117,10 @@ def _solve_small(A, b, n):
         b[c] = s / A[c, c]
 
 
-@njit(cache=True, error_model="numpy")
-def _implicit_coordinates(y, cphi0, sphi0, z):
-    """The 13 implicit coordinates: z0 = V0 . q12 (mesh), z1..12 = the bearing translations."""
-    z[0] = cphi0 * y[Y_A] + sphi0 * y[Y_B] + y[Y_C]
-    for j in range(12):
-        z[1 + j] = y[Y_BEARING + j]
+@njit(cache=True, error_model="numpy", inline="always")
+def _mesh_coordinate(y, cphi0, sphi0):
+    """The mesh's implicit coordinate V0 . q12 (the implicit coordinates 1..12 are the bearing translations)."""
+    return cphi0 * y[Y_A] + sphi0 * y[Y_B] + y[Y_C]
 
 
 @njit(cache=True, error_model="numpy")
@@ -138,8 +136,8 @@ def _implicit_force(act, n_act, kappa, z, irows, out):
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
-def _advance(eta, eta_dot, ge, ge_prev, gi, E, G, eta0, eta_dot0, aq, av):
-    """One exponential AB2 step of every mode with the implicit springs' force gi held over the step:
+def _advance(eta, eta_dot, ge, ge_prev, gi, E, G, eta0, eta_dot0):
+    """One exponential AB2 step of every mode, in place, with the implicit springs' force gi held over the step:
     force line g(s) = (ge + gi) + (ge - ge_prev - gi) s / h. Keeps the start state in eta0, eta_dot0."""
     for i in range(eta.shape[0]):
         q = eta[i]
@@ -148,8 +146,8 @@ def _advance(eta, eta_dot, ge, ge_prev, gi, E, G, eta0, eta_dot0, aq, av):
         eta_dot0[i] = v
         g0 = ge[i] + gi[i]
         g1 = ge[i] - ge_prev[i] - gi[i]
-        aq[i] = E[0, i] * q + E[1, i] * v + G[0, i] * g0 + G[1, i] * g1
-        av[i] = E[2, i] * q + E[3, i] * v + G[2, i] * g0 + G[3, i] * g1
+        eta[i] = E[0, i] * q + E[1, i] * v + G[0, i] * g0 + G[1, i] * g1
+        eta_dot[i] = E[2, i] * q + E[3, i] * v + G[2, i] * g0 + G[3, i] * g1
         ge_prev[i] = ge[i]
 
 
@@ -180,8 +178,6 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     ge = np.empty(nm)
     gi = np.zeros(nm)
     gi_live = False
-    aq = np.empty(nm)
-    av = np.empty(nm)
     corr = np.empty(nm)
     eta0 = np.empty(nm)
     eta_dot0 = np.empty(nm)
@@ -189,8 +185,7 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     edi = np.empty(nm)
     z = np.empty(n_imp)
     zend = np.empty(n_imp)
-    zp = np.empty(n_imp)
-    kappa = np.empty(n_imp)
+    kappa = np.zeros(n_imp)
     act = np.empty(n_imp, dtype=np.int64)
     A = np.empty((n_imp, n_imp))
     rhs = np.empty(n_imp)
@@ -225,58 +220,58 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
             sample += 1
             until_sample = substeps
         until_sample -= 1
-        # Split the remainder: the springs it cancels (kappa z rho) go implicit, the rest stays explicit.
+        # Split the remainder: the springs it cancels (kappa z rho) go implicit, the rest stays explicit. One
+        # pass over the implicit coordinates sets kappa, the active list and Q, and keeps the explicit history
+        # consistent where a spring moved between the explicit and implicit parts.
         n_act = 0
-        for i in range(n_imp):
-            kappa[i] = 0.0
         if implicit:
-            _implicit_coordinates(y, cphi0, sphi0, z)
-            if abs(diag[D_DELTA]) < 0.5 * diag[D_BACKLASH]:  # strictly inside the backlash
-                kappa[0] = mp[P_K_MEAN]
-            for j in range(12):
-                if abs(y[Y_BEARING + j]) < bcl[j]:
-                    kappa[1 + j] = bk[j]
-            for i in range(n_imp):
-                if kappa[i] != 0.0:
-                    act[n_act] = i
-                    n_act += 1
-            if kappa[0] != 0.0:
-                kz = kappa[0] * z[0]
+            z[0] = _mesh_coordinate(y, cphi0, sphi0)
+            k0 = mp[P_K_MEAN] if abs(diag[D_DELTA]) < 0.5 * diag[D_BACKLASH] else 0.0  # strictly inside
+            kappa[0] = k0
+            if k0 != 0.0:
+                act[0] = 0
+                n_act = 1
+                kz = k0 * z[0]
                 Q[Y_A] -= kz * cphi0
                 Q[Y_B] -= kz * sphi0
                 Q[Y_C] -= kz
             for j in range(12):
-                if kappa[1 + j] != 0.0:
-                    Q[Y_BEARING + j] -= kappa[1 + j] * z[1 + j]
+                x = y[Y_BEARING + j]
+                z[1 + j] = x
+                if abs(x) < bcl[j]:
+                    kappa[1 + j] = bk[j]
+                    act[n_act] = 1 + j
+                    n_act += 1
+                    Q[Y_BEARING + j] -= bk[j] * x
+                else:
+                    kappa[1 + j] = 0.0
+            if has_prev:
+                for c in range(n_imp):
+                    dk = kappa[c] - kappa_prev[c]
+                    if dk != 0.0:
+                        zpc = _mesh_coordinate(y_prev, cphi0, sphi0) if c == 0 else y_prev[Y_BEARING + c - 1]
+                        dkz = dk * zpc
+                        for i in range(nm):
+                            ge_prev[i] -= dkz * irows[c, i]
+                    kappa_prev[c] = kappa[c]
+            else:
+                for c in range(n_imp):
+                    kappa_prev[c] = kappa[c]
         _modal_force(rows, Q, g_static, ge)
         if n_act > 0 or gi_live:  # gi stays zero while no spring is active
             _implicit_force(act, n_act, kappa, z, irows, gi)
         gi_live = n_act > 0
-        if has_prev:
-            # Keep the explicit history consistent when a spring moved between the explicit and implicit parts.
-            changed = False
-            for c in range(n_imp):
-                if kappa[c] != kappa_prev[c]:
-                    changed = True
-            if changed:
-                _implicit_coordinates(y_prev, cphi0, sphi0, zp)
-                for c in range(n_imp):
-                    dk = kappa[c] - kappa_prev[c]
-                    if dk != 0.0:
-                        dkz = dk * zp[c]
-                        for i in range(nm):
-                            ge_prev[i] -= dkz * irows[c, i]
-        else:
+        if not has_prev:
             for i in range(nm):  # no history yet: the first step holds its force constant
                 ge_prev[i] = ge[i]
-        _advance(eta, eta_dot, ge, ge_prev, gi, E, G, eta0, eta_dot0, aq, av)
+        _advance(eta, eta_dot, ge, ge_prev, gi, E, G, eta0, eta_dot0)
         if n_act > 0:
             # (I - W kappa) z_{k+1} = rho^T a  on the active implicit coordinates.
             for a in range(n_act):
                 ca = act[a]
                 s = 0.0
                 for i in range(nm):
-                    s += irows[ca, i] * aq[i]
+                    s += irows[ca, i] * eta[i]
                 rhs[a] = s
                 for b in range(n_act):
                     cb = act[b]
@@ -286,15 +281,10 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                 zend[act[a]] = rhs[a]
             _implicit_force(act, n_act, kappa, zend, irows, corr)
             for i in range(nm):
-                aq[i] += G[1, i] * corr[i]
-                av[i] += G[3, i] * corr[i]
-        for i in range(nm):
-            eta[i] = aq[i]
-            eta_dot[i] = av[i]
+                eta[i] += G[1, i] * corr[i]
+                eta_dot[i] += G[3, i] * corr[i]
         for r in range(N_PROJ):
             y_prev[r] = y[r]
-        for c in range(n_imp):
-            kappa_prev[c] = kappa[c]
         has_prev = True
         new_phase = phase + omega_m * step
         if new_phase >= TWO_PI:
