@@ -30,7 +30,7 @@ CONTACT_DRIVE = 1
 CONTACT_BACK = -1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def dead_zone(x, half_width):
     """Eq. 8/12/21: x - b above b, 0 inside [-b, b], x + b below -b."""
     if x > half_width:

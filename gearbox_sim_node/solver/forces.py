@@ -98,7 +98,7 @@ def pack_bearing_parameters(model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return model.bearing_translations()
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")  # inlined into the kernel's step loop
 def tvms_shape(table, phase):
     """Periodic linear interpolation of the unit TVMS shape at mesh phase ``phase`` (rad)."""
     n = table.shape[0]
@@ -114,7 +114,7 @@ def tvms_shape(table, phase):
     return table[i] + frac * (table[j] - table[i])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")  # inlined into the kernel's step loop
 def nonlinear_forces(y, yd, mesh_phase, mesh_omega, mp, table, bk, bc, bcl, Q, diag):
     """Remainder generalised forces ``Q`` (N_PROJ) for projections ``y`` and their rates ``yd``.
 

@@ -32,7 +32,7 @@ N_BLOCKED_ROWS = 16
 assert N_FORCE_ROWS <= N_BLOCKED_ROWS and Y_DX < N_BLOCKED_ROWS and Y_DY == N_BLOCKED_ROWS == N_PROJ - 1
 
 
-@njit(cache=True, fastmath=True, error_model="numpy")
+@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
 def _project(rows, eta, eta_dot, y, yd):
     """y = R eta over all rows and y' = R eta' over the blocked rows (the rate of row Y_DY is never read)."""
     nm = eta.shape[0]
@@ -60,7 +60,7 @@ def _project(rows, eta, eta_dot, y, yd):
     yd[Y_DY] = 0.0
 
 
-@njit(cache=True, fastmath=True, error_model="numpy")
+@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
 def _modal_force(rows, Q, g_static, g):
     """g = g_static + R^T Q over the blocked rows (Q is zero on the others), four rows per pass."""
     nm = g.shape[0]
@@ -73,7 +73,7 @@ def _modal_force(rows, Q, g_static, g):
             g[i] += rows[r, i] * q0 + rows[r + 1, i] * q1 + rows[r + 2, i] * q2 + rows[r + 3, i] * q3
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _check(y, yd, bound):
     """Index of the first projection that is non-finite or beyond its ``bound[r]`` (-1: all fine); status."""
     for r in range(y.shape[0]):
@@ -84,7 +84,7 @@ def _check(y, yd, bound):
     return -1, STATUS_OK
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _torsion(trows, eta, out):
     for r in range(2):
         s = 0.0
@@ -123,7 +123,7 @@ def _mesh_coordinate(y, cphi0, sphi0):
     return cphi0 * y[Y_A] + sphi0 * y[Y_B] + y[Y_C]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _implicit_force(act, n_act, kappa, z, irows, out):
     """Modal force of the implicit springs: out = sum over the active c of kappa_c z_c rho_c."""
     for i in range(out.shape[0]):
@@ -135,15 +135,13 @@ def _implicit_force(act, n_act, kappa, z, irows, out):
             out[i] += kz * irows[c, i]
 
 
-@njit(cache=True, fastmath=True, error_model="numpy")
-def _advance(eta, eta_dot, ge, ge_prev, gi, E, G, eta0, eta_dot0):
+@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+def _advance(eta, eta_dot, ge, ge_prev, gi, E, G):
     """One exponential AB2 step of every mode, in place, with the implicit springs' force gi held over the step:
-    force line g(s) = (ge + gi) + (ge - ge_prev - gi) s / h. Keeps the start state in eta0, eta_dot0."""
+    force line g(s) = (ge + gi) + (ge - ge_prev - gi) s / h."""
     for i in range(eta.shape[0]):
         q = eta[i]
         v = eta_dot[i]
-        eta0[i] = q
-        eta_dot0[i] = v
         g0 = ge[i] + gi[i]
         g1 = ge[i] - ge_prev[i] - gi[i]
         eta[i] = E[0, i] * q + E[1, i] * v + G[0, i] * g0 + G[1, i] * g1
@@ -151,7 +149,14 @@ def _advance(eta, eta_dot, ge, ge_prev, gi, E, G, eta0, eta_dot0):
         ge_prev[i] = ge[i]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")  # nogil: the node records while it runs
+# The step loop is one function: its helpers are inlined (numba IR) so that nothing is passed through a call per
+# step, and it is compiled with the fast-math flags that let LLVM reassociate and contract the sums (measured
+# side by side: 0.68-0.70 of the time per step of the same code with calls). "nnan" and "ninf" stay off, so the
+# blow-up check still sees non-finite values; outputs move by ~1e-11 of their range (rounding order).
+STEP_FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=STEP_FASTMATH)  # nogil: the node records meanwhile
 def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_end_rpm,
               rows, trows, irows, W, implicit, eta, eta_dot, ge_prev, y_prev, kappa_prev, clock, E, G, g_static,
               mp, table, bk, bc, bcl, bound,
@@ -264,7 +269,13 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
         if not has_prev:
             for i in range(nm):  # no history yet: the first step holds its force constant
                 ge_prev[i] = ge[i]
-        _advance(eta, eta_dot, ge, ge_prev, gi, E, G, eta0, eta_dot0)
+        new_phase = phase + omega_m * step
+        strobe_here = new_phase >= TWO_PI
+        if strobe_here:  # the strobe interpolates between the step's start and end states: keep the start
+            for i in range(nm):
+                eta0[i] = eta[i]
+                eta_dot0[i] = eta_dot[i]
+        _advance(eta, eta_dot, ge, ge_prev, gi, E, G)
         if n_act > 0:
             # (I - W kappa) z_{k+1} = rho^T a  on the active implicit coordinates.
             for a in range(n_act):
@@ -286,8 +297,7 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
         for r in range(N_PROJ):
             y_prev[r] = y[r]
         has_prev = True
-        new_phase = phase + omega_m * step
-        if new_phase >= TWO_PI:
+        if strobe_here:
             # Poincare strobe inside the step: cubic Hermite on (eta, eta') in the step fraction theta.
             theta = (TWO_PI - phase) / (new_phase - phase)
             h00, h10, h01, h11 = hermite_weights(theta)
