@@ -54,16 +54,17 @@ def _script(session, overlap: bool) -> list[tuple[str, bytes]]:
 
 @pytest.mark.parametrize("fidelity", ["lumped", "fe"])
 def test_pipelined_steps_send_and_record_the_same_messages(tmp_path, fidelity):
-    serial = _script(_session(tmp_path / "serial", fidelity), overlap=False)
+    serial_session = _session(tmp_path / "serial", fidelity)
+    serial = _script(serial_session, overlap=False)
     piped_session = _session(tmp_path / "piped", fidelity)
     piped = _script(piped_session, overlap=True)
     # markers carry no wall time, so every message is equal byte for byte, in the same order
     assert [t for t, _ in piped] == [t for t, _ in serial]
     assert piped == serial
-    files = [sorted((tmp_path / d).glob("*.mcap")) for d in ("serial", "piped")]
-    assert len(files[0]) == len(files[1]) == 3  # idle session, run-up, idle session after it
     assert piped_session.in_flight_at_calls == [True, True, True]  # the command, the change and the end
-    for a, b in zip(*files):
+    # the files in the order they were opened: idle session, run-up, idle session after it
+    assert len(serial_session.files) == len(piped_session.files) == 3
+    for a, b in zip(serial_session.files, piped_session.files):
         with BagReader(a) as ra, BagReader(b) as rb:
             assert list(ra.messages()) == list(rb.messages())
 

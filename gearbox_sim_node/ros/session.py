@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import os
+import sys
 import time as _time
 from concurrent.futures import ThreadPoolExecutor
 from concurrent.futures import wait as wait_for
@@ -219,6 +221,19 @@ class StreamSession:
             return False
         return True
 
+    def _compute_now(self, out: list) -> bool:
+        """Plan and compute the next segment in this thread; False if the program has ended or it diverged."""
+        plan = self._plan()
+        if plan is None:
+            self._finish_program(out)
+            return False
+        try:
+            self._ready = self._computed(plan[2], self.sim.run(plan[0], plan[1]))
+        except SimulationDiverged as exc:
+            self._diverged(exc, out)
+            return False
+        return True
+
     def step(self, overlap: bool = False) -> list[tuple[str, bytes]]:
         """Advance one segment; return ``(topic, bytes)`` of everything to publish, in order. With ``overlap``
         the next chunk is left computing in a worker thread (one chunk pipelined); without it, a chunk still in
@@ -227,32 +242,14 @@ class StreamSession:
         if self.halted:
             return out
         if not overlap:
-            if self._inflight is not None:
-                self._flush_ready(out)
+            if self._inflight is None and not self._compute_now(out):
                 return out
-            plan = self._plan()
-            if plan is None:
-                self._finish_program(out)
-                return out
-            try:
-                self._ready = self._computed(plan[2], self.sim.run(plan[0], plan[1]))
-            except SimulationDiverged as exc:
-                self._diverged(exc, out)
-                return out
-            self._flush_ready(out)
+            self._flush_ready(out)  # the chunk in flight, or the one just computed
             return out
         if not self._collect(out):
             return out
-        if self._ready is None:  # nothing computed yet: the first chunk runs here
-            plan = self._plan()
-            if plan is None:
-                self._finish_program(out)
-                return out
-            try:
-                self._ready = self._computed(plan[2], self.sim.run(plan[0], plan[1]))
-            except SimulationDiverged as exc:
-                self._diverged(exc, out)
-                return out
+        if self._ready is None and not self._compute_now(out):  # the first chunk is computed here
+            return out
         plan = self._plan()
         if plan is None:
             self._flush_ready(out)
@@ -265,8 +262,6 @@ class StreamSession:
 
     def _worker(self):
         if self._pool is None:
-            import sys  # noqa: PLC0415
-
             # The kernel runs without the GIL but needs it to start and to return: with Python's default 5 ms
             # switch interval it would wait behind the message building for up to 5 ms per chunk (measured: the
             # kernel ran at half speed). 0.5 ms hands the GIL over promptly.
@@ -278,8 +273,6 @@ class StreamSession:
 
     def _pin_worker(self) -> None:
         if self.kernel_cpu >= 0:
-            import os  # noqa: PLC0415
-
             os.sched_setaffinity(0, {self.kernel_cpu})  # pid 0: this (the worker) thread only
 
     def _flush_ready(self, out: list) -> None:
