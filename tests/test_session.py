@@ -7,7 +7,7 @@ import os
 
 import pytest
 
-from gearbox_sim_node.model.config import load_config
+from gearbox_sim_node.model.config import ConfigError, load_config
 from gearbox_sim_node.record import BagReader
 from gearbox_sim_node.ros.session import StreamSession
 from gearbox_sim_node.ros.topics import load_topics
@@ -90,3 +90,8 @@ def test_the_worker_thread_is_pinned_to_kernel_cpu(tmp_path):
     assert session._worker().submit(os.sched_getaffinity, 0).result() == {cpu}
     assert os.sched_getaffinity(0) != {cpu} or len(os.sched_getaffinity(0)) == 1  # the caller is left alone
     session.close()
+
+
+def test_a_kernel_cpu_the_machine_lacks_is_refused_with_the_accepted_range(tmp_path):
+    with pytest.raises(ConfigError, match=r"kernel_cpu: got .*; accepted: -1 \(not pinned\) or a CPU"):
+        _session(tmp_path, kernel_cpu=os.cpu_count() or 1)

@@ -26,22 +26,14 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from ..blas import one_blas_thread
-from ..model.config import ConfigError
 from ..solver.stream import make_simulator
 from .node import GearboxSimNode
+from .session import check_kernel_cpu, pin_this_thread
 
 
 def _node(context, bag_dir, **params):
     overrides = [Parameter("bag_dir", value=str(bag_dir))] + [Parameter(k, value=v) for k, v in params.items()]
     return GearboxSimNode(context=context, parameter_overrides=overrides)
-
-
-def _spin_sim_seconds(executor, node, sim_s) -> float:
-    """Wall seconds for the node to advance ``sim_s`` of simulated time (at least)."""
-    t0, s0 = time.perf_counter(), node.session.time
-    while node.session.time < s0 + sim_s:
-        executor.spin_once(timeout_sec=0.1)
-    return time.perf_counter() - t0
 
 
 def _node_window(executor, node, sim_s) -> tuple[float, float]:
@@ -71,8 +63,7 @@ def default_kernel_cpu() -> int:
 
 def _pinned_thread(cpu: int) -> ThreadPoolExecutor:
     """One thread pinned to ``cpu`` (not pinned for -1), to time the bare kernel where the node's kernel runs."""
-    return ThreadPoolExecutor(max_workers=1, initializer=(lambda: os.sched_setaffinity(0, {cpu})) if cpu >= 0
-                              else None)
+    return ThreadPoolExecutor(max_workers=1, initializer=pin_this_thread, initargs=(cpu,))
 
 
 # The VM's CPUs change speed within a second, so a round alternates short windows of the two (WINDOWS of
@@ -112,11 +103,7 @@ def node_bench(speed_rpm: float = 8000.0, sim_s: float = 2.0, rounds: int = 3,
     """Throughput without and with an external subscriber, then pacing at real_time_factor 1 (see the module).
     ``kernel_cpu``: where both kernels run (default :func:`default_kernel_cpu`; -1: not pinned).
     DDS stays on loopback unless the caller's environment says otherwise (the listener inherits it)."""
-    kernel_cpu = default_kernel_cpu() if kernel_cpu is None else int(kernel_cpu)
-    allowed = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
-    if kernel_cpu < -1 or (kernel_cpu >= 0 and kernel_cpu not in allowed):
-        raise ConfigError(f"--kernel-cpu: got {kernel_cpu}; accepted: -1 (not pinned) or one of this process's "
-                          f"CPUs {allowed}")
+    kernel_cpu = check_kernel_cpu("--kernel-cpu", default_kernel_cpu() if kernel_cpu is None else int(kernel_cpu))
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     context = Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
@@ -132,15 +119,15 @@ def node_bench(speed_rpm: float = 8000.0, sim_s: float = 2.0, rounds: int = 3,
             executor.add_node(node)
             kernel = make_simulator(node.session.sim.model, speed_rpm=speed_rpm)
             kernel_thread.submit(kernel.run, node.session.chunk_samples).result()  # warm-up
-            _spin_sim_seconds(executor, node, 0.2)
+            _node_window(executor, node, 0.2)  # warm-up
             # 1. every topic published and recorded, nobody subscribed: the node's own cost
             result["no_subscriber"] = _summary(_rounds(executor, node, kernel, sim_s, rounds, "no subscriber", log,
                                                        kernel_thread))
             # 2. the same with a subscriber to every topic in another process (it shares the two cores)
             listener = subprocess.Popen([sys.executable, "-m", "gearbox_sim_node.cli", "listen", "--duration",
                                          "600", "--count-only"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            others = set(allowed) - {kernel_cpu}
-            if kernel_cpu >= 0 and others:
+            others = set(os.sched_getaffinity(0)) - {kernel_cpu} if kernel_cpu >= 0 else set()
+            if others:
                 os.sched_setaffinity(listener.pid, others)  # the kernel's CPU stays the simulation's own
             end = time.monotonic() + 30.0
             while time.monotonic() < end and any(p.get_subscription_count() == 0 for p in node._pubs.values()):

@@ -10,7 +10,6 @@ gets an ``aborted`` marker and is closed, and the new program starts from the cu
 
 from __future__ import annotations
 
-import os
 import signal
 import sys
 import time
@@ -59,7 +58,7 @@ class GearboxSimNode(Node):
         self.session = StreamSession(sim, self.topics, bag_dir=self.settings["bag_dir"], chunk_samples=chunk,
                                      compression=self.settings["compression"],
                                      record_idle=self.settings["record_idle"], settings=self.settings,
-                                     kernel_cpu=self._kernel_cpu())
+                                     kernel_cpu=self.settings["kernel_cpu"])
         self._pubs = {s.topic: self.create_publisher(message_class(s.msg_type), s.topic, qos_profile(s.qos))
                       for s in self.topics.published}
         speed, sweep = self.topics.one("speed_command"), self.topics.one("sweep_command")
@@ -97,14 +96,6 @@ class GearboxSimNode(Node):
         defaults = default_settings()
         return {name: self._declare(name, p, defaults[name], read_only=name not in LIVE_SETTINGS)
                 for name, p in NODE_SETTINGS.items()}
-
-    def _kernel_cpu(self) -> int:
-        """The ``kernel_cpu`` setting, checked against the CPUs this process may run on."""
-        cpu = self.settings["kernel_cpu"]
-        if cpu >= 0 and (not hasattr(os, "sched_setaffinity") or cpu >= (os.cpu_count() or 1)):
-            raise ConfigError(f"kernel_cpu: got {cpu}; accepted: -1 (not pinned) or a CPU of this machine, "
-                              f"0 to {(os.cpu_count() or 1) - 1} (Linux)")
-        return cpu
 
     def _declare_model(self) -> dict:
         """The model config file's values, overridden by any ROS parameter given for a model key."""

@@ -26,7 +26,7 @@ import yaml
 from .. import __version__
 from .. import signals as sg
 from ..model.bearing import inside_clearance
-from ..model.config import flatten
+from ..model.config import ConfigError, flatten
 from ..record import RECORDING_METADATA, BagWriter
 from ..solver.programs import Program
 from ..solver.stream import SimulationDiverged
@@ -50,6 +50,21 @@ def recording_metadata(cfg: dict, topics: TopicMap, program: dict, settings: dic
                                      "description": c.description} for c in sg.CHANNELS]),
             "sample_rate_hz": repr(sample_rate_hz), "start_time_s": repr(start_time_s),
             "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
+
+
+def check_kernel_cpu(name: str, cpu: int) -> int:
+    """``cpu`` if the simulation thread can be pinned there (-1: not pinned); ConfigError naming ``name``."""
+    n = os.cpu_count() or 1
+    if cpu < -1 or (cpu >= 0 and (not hasattr(os, "sched_setaffinity") or cpu >= n)):
+        raise ConfigError(f"{name}: got {cpu}; accepted: -1 (not pinned) or a CPU of this machine, 0 to {n - 1} "
+                          f"(Linux)")
+    return cpu
+
+
+def pin_this_thread(cpu: int) -> None:
+    """Pin the calling thread (only it: pid 0) to ``cpu``; -1 leaves it where it is."""
+    if cpu >= 0:
+        os.sched_setaffinity(0, {cpu})
 
 
 def open_recording(path, topics: TopicMap, metadata: dict[str, str], compression: str) -> BagWriter:
@@ -90,7 +105,7 @@ class StreamSession:
         self.halted: str | None = None  # reason, after a blow-up
         self._ready = None  # (markers, chunk) computed, not yet sent
         self._inflight = None  # (future, markers, end time) of the chunk the worker is computing
-        self.kernel_cpu = int(kernel_cpu)  # the CPU the worker thread is pinned to; -1: not pinned
+        self.kernel_cpu = check_kernel_cpu("kernel_cpu", int(kernel_cpu))  # the worker thread's CPU; -1: any
         self._pool = None
         self.published_time = sim.time  # end of the last chunk sent, s
         self.window = Window(sim_start=sim.time)  # reset by status_entries
@@ -272,8 +287,7 @@ class StreamSession:
         return self._pool
 
     def _pin_worker(self) -> None:
-        if self.kernel_cpu >= 0:
-            os.sched_setaffinity(0, {self.kernel_cpu})  # pid 0: this (the worker) thread only
+        pin_this_thread(self.kernel_cpu)
 
     def _flush_ready(self, out: list) -> None:
         """Send the ready chunk, then wait for the one in flight and send it: afterwards the simulator is idle."""

@@ -98,6 +98,13 @@ def pack_bearing_parameters(model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return model.bearing_translations()
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def nominal_mesh_deflection(y, cos_phi0, sin_phi0):
+    """V0 . q12: the mesh deflection along the nominal line of action (where the linear part's mean mesh spring
+    acts; also the kernel's implicit mesh coordinate), m."""
+    return cos_phi0 * y[Y_A] + sin_phi0 * y[Y_B] + y[Y_C]
+
+
 @njit(cache=True, error_model="numpy", inline="always")  # inlined into the kernel's step loop
 def tvms_shape(table, phase):
     """Periodic linear interpolation of the unit TVMS shape at mesh phase ``phase`` (rad)."""
@@ -160,7 +167,7 @@ def nonlinear_forces(y, yd, mesh_phase, mesh_omega, mp, table, bk, bc, bcl, Q, d
     else:
         state = 0.0
         force = 0.0
-    k_lin = mp[P_K_MEAN] * (mp[P_COS_PHI0] * y[Y_A] + mp[P_SIN_PHI0] * y[Y_B] + y[Y_C])
+    k_lin = mp[P_K_MEAN] * nominal_mesh_deflection(y, mp[P_COS_PHI0], mp[P_SIN_PHI0])
     Q[Y_A] = -cphi * force + mp[P_COS_PHI0] * k_lin
     Q[Y_B] = -sphi * force + mp[P_SIN_PHI0] * k_lin
     Q[Y_C] = -force + k_lin

@@ -17,7 +17,7 @@ from numba import njit
 from ..numerics import hermite_slope_weights, hermite_weights
 from .forces import (D_BACKLASH, D_DELTA, N_DIAG, N_FORCE_ROWS, N_PROJ, P_COS_PHI0, P_K_MEAN, P_SIN_PHI0, Y_A, Y_B,
                      Y_BEARING, Y_C, Y_DX, Y_DY,
-                     nonlinear_forces, write_channels)
+                     nominal_mesh_deflection, nonlinear_forces, write_channels)
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
@@ -115,12 +115,6 @@ def _solve_small(A, b, n):
         for k in range(c + 1, n):
             s -= A[c, k] * b[k]
         b[c] = s / A[c, c]
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _mesh_coordinate(y, cphi0, sphi0):
-    """The mesh's implicit coordinate V0 . q12 (the implicit coordinates 1..12 are the bearing translations)."""
-    return cphi0 * y[Y_A] + sphi0 * y[Y_B] + y[Y_C]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -230,7 +224,7 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
         # consistent where a spring moved between the explicit and implicit parts.
         n_act = 0
         if implicit:
-            z[0] = _mesh_coordinate(y, cphi0, sphi0)
+            z[0] = nominal_mesh_deflection(y, cphi0, sphi0)
             k0 = mp[P_K_MEAN] if abs(diag[D_DELTA]) < 0.5 * diag[D_BACKLASH] else 0.0  # strictly inside
             kappa[0] = k0
             if k0 != 0.0:
@@ -254,7 +248,7 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                 for c in range(n_imp):
                     dk = kappa[c] - kappa_prev[c]
                     if dk != 0.0:
-                        zpc = _mesh_coordinate(y_prev, cphi0, sphi0) if c == 0 else y_prev[Y_BEARING + c - 1]
+                        zpc = nominal_mesh_deflection(y_prev, cphi0, sphi0) if c == 0 else y_prev[Y_BEARING + c - 1]
                         dkz = dk * zpc
                         for i in range(nm):
                             ge_prev[i] -= dkz * irows[c, i]
