@@ -272,26 +272,40 @@ def run_sweep(cfg: dict, spec: SweepSpec, out: str | Path, *, workers: int | Non
     pending: dict[int, BlockResult] = {}
     state = {"next": 0, "offset": 0.0, "done": 0}
 
+    # Ctrl-C and SIGTERM stop the sweep, but never in the middle of writing a block: a signal that arrives
+    # while the file is being written takes effect once the block is complete (and then only the end is written).
+    interrupt = {"writing": False, "pending": False}
+
     def absorb(r: BlockResult) -> None:
         pending[r.indices[0]] = r
         state["done"] += len(r.indices)
-        while state["next"] < len(order) and order[state["next"]] in pending:
-            b = pending.pop(order[state["next"]])
-            rec.write_block(b, state["offset"])
-            state["offset"] += b.duration_s
-            state["next"] += 1
-        rec.bag.flush()
+        interrupt["writing"] = True
+        try:
+            while state["next"] < len(order) and order[state["next"]] in pending:
+                b = pending.pop(order[state["next"]])
+                rec.write_block(b, state["offset"])
+                state["offset"] += b.duration_s
+                state["next"] += 1
+            rec.bag.flush()
+        finally:
+            interrupt["writing"] = False
         if bar is not None:
             bar.update(len(r.indices))
+        if interrupt["pending"]:
+            raise KeyboardInterrupt
+
+    def on_signal(signum, frame):
+        if interrupt["writing"]:
+            interrupt["pending"] = True
+        else:
+            raise KeyboardInterrupt
 
     aborted = None
     t0 = _time.perf_counter()
     client = pool = None
-    previous_term = None
+    previous_handlers = {}
     if threading.current_thread() is threading.main_thread():
-        def on_term(signum, frame):
-            raise KeyboardInterrupt
-        previous_term = signal.signal(signal.SIGTERM, on_term)
+        previous_handlers = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         if dask_scheduler:
             from distributed import Client, as_completed  # noqa: PLC0415
@@ -315,8 +329,7 @@ def run_sweep(cfg: dict, spec: SweepSpec, out: str | Path, *, workers: int | Non
     except KeyboardInterrupt:
         aborted = f"interrupted: {state['done']} of {len(spec.values)} steps done"
     finally:
-        if previous_term is not None:
-            signal.signal(signal.SIGTERM, previous_term)
+        interrupt["writing"] = True  # a further signal must not cut the end of the file short
         if bar is not None:
             bar.close()
         if pool is not None:
@@ -329,6 +342,8 @@ def run_sweep(cfg: dict, spec: SweepSpec, out: str | Path, *, workers: int | Non
         for first in sorted(pending):  # finished, but after a block that did not finish
             rec.write_block(pending.pop(first), state["offset"])
         rec.close(state["offset"], aborted)
+        for sig, handler in previous_handlers.items():
+            signal.signal(sig, handler)
     wall = _time.perf_counter() - t0
     return {"out": str(out), "parameter": spec.parameter, "steps": len(spec.values),
             "steps_done": rec.steps_written, "steps_diverged": rec.diverged_steps, "blocks": len(blocks),

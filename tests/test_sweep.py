@@ -156,3 +156,33 @@ def test_a_single_point_run_writes_the_shared_layout(tmp_path):
     assert r.returncode == 0, r.stderr
     (step,) = read_recording(out).sweep_steps()
     assert step.speed_rpm == 3000.0 and len(step.strobe_time) == 20
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_while_a_block_is_written_lets_the_block_finish(tmp_path, monkeypatch, sig):
+    # The signal arrives after the first step's record_start marker is written, in the middle of the block.
+    import os  # noqa: PLC0415
+
+    from gearbox_sim_node import sweep as sweep_module  # noqa: PLC0415
+
+    cfg = load_config(overrides={"model.fidelity": "lumped"})
+    spec = make_spec(cfg, "speed_rpm", [1000.0, 1100.0, 1200.0, 1300.0], None, 20, 10)
+    original = sweep_module.SweepRecorder.marker
+
+    def marker(self, m):
+        original(self, m)
+        if m["event"] == "record_start" and m["step"] == 0:
+            os.kill(os.getpid(), sig)
+
+    monkeypatch.setattr(sweep_module.SweepRecorder, "marker", marker)
+    out = tmp_path / "cut.mcap"
+    summary = run_sweep(cfg, spec, out, workers=1, steps_per_block=2, progress=False)
+    assert summary["aborted"] and "interrupted" in summary["aborted"]
+    rec = read_recording(out)
+    assert not rec.truncated
+    assert rec.events[-1]["event"] == "aborted"
+    steps = rec.sweep_steps()
+    assert len(steps) == 2  # the whole first block, nothing of the second
+    assert all(len(s.strobe_time) == 10 for s in steps)
+    assert [e["event"] for e in rec.events].count("record_start") == [e["event"] for e in rec.events].count(
+        "record_end") == 2
