@@ -17,3 +17,42 @@ def hermite_slope_weights(theta):
     """Derivative of the cubic Hermite interpolant, times h: h f'(theta) = d00 f0 + d10 h f0' + d01 f1 + d11 h f1'."""
     t2 = theta * theta
     return 6.0 * t2 - 6.0 * theta, 3.0 * t2 - 4.0 * theta + 1.0, -6.0 * t2 + 6.0 * theta, 3.0 * t2 - 2.0 * theta
+
+
+def drop_stale_cache(dispatcher, dependencies) -> bool:
+    """Delete the on-disk numba cache of ``dispatcher`` when any of the source files ``dependencies`` (paths) has
+    changed since the cache was written; True if it did.
+
+    Why: numba keys a cached function on its own file's timestamp only, but a compiled function also holds copies
+    of everything it inlines or calls (and of module constants such as the channel layout). An edit to one of
+    those files alone would otherwise leave the old machine code in use."""
+    import hashlib
+    from pathlib import Path
+
+    digest = hashlib.sha256()
+    for path in sorted(str(p) for p in dependencies):
+        digest.update(Path(path).read_bytes())
+    try:
+        cache_dir = Path(dispatcher._cache._cache_path)  # numba's FunctionCache (internal, hence the fallback)
+        stem = dispatcher.py_func.__module__.rsplit(".", 1)[-1] + "." + dispatcher.py_func.__name__
+    except AttributeError:
+        return False
+    stamp = cache_dir / f"{stem}.sources.sha256"
+    try:
+        if stamp.read_text() == digest.hexdigest():
+            return False
+    except OSError:
+        pass
+    dropped = False
+    for old in list(cache_dir.glob(f"{stem}-*.nbi")) + list(cache_dir.glob(f"{stem}-*.nbc")):
+        try:
+            old.unlink()
+            dropped = True
+        except OSError:
+            pass
+    try:
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        stamp.write_text(digest.hexdigest())
+    except OSError:
+        pass  # a read-only install: numba then caches elsewhere or not at all
+    return dropped

@@ -121,6 +121,24 @@ def test_chunking_does_not_change_the_output(sim, split):
             assert p.strobe_time.min() >= p.time[0] and p.strobe_time.max() <= p.time[-1] + dt
 
 
+def test_chunking_is_exact_while_bearings_cross_their_clearance():
+    """Under a light load the bearings move in and out of their clearances (the kernel then treats their springs
+    implicitly, and skips that work while all are outside): chunk boundaries still change nothing."""
+    sim = Simulator(GearboxModel(load_config(overrides=["load.input_torque=10"])), speed_rpm=3000.0)
+    whole = assert_finite(sim.run(1200))
+    bearings = np.column_stack([whole.channel(name) for name in BEARING_CHANNELS])
+    inside = np.abs(bearings) < sim.law.bcl
+    any_inside = inside.any(axis=1)
+    assert any_inside.any() and not any_inside.all()  # samples with some bearing inside, and with none
+    assert np.count_nonzero(np.diff(inside.astype(int), axis=0)) > 100  # many crossings
+    sim.reset()
+    split = (3, 17) + (1,) * 1180  # one-sample chunks: some boundaries fall on crossings
+    assert sum(split) == 1200
+    joined = Chunk.concatenate([assert_finite(sim.run(k)) for k in split])
+    np.testing.assert_array_equal(joined.data, whole.data)
+    np.testing.assert_array_equal(joined.strobe_data, whole.strobe_data)
+
+
 # ------------------------------------------------------------------------------ 2. state round trip
 def test_get_state_set_state_round_trip(sim, model):
     assert_finite(sim.run(300))

@@ -37,8 +37,17 @@ PROJECTION_LABELS = ("mesh deflection (cos part)", "mesh deflection (sin part)",
                      "centre-line offset x", "centre-line offset y")
 # Layout of the float parameter vector ``mp`` (built by :func:`pack_mesh_parameters`).
 (P_RB_SUM, P_L0_COS, P_L0_SIN, P_ALPHA0, P_INV_ALPHA0, P_DRIVE, P_COS_PHI0, P_SIN_PHI0, P_K_MEAN, P_K_AMP,
- P_C_MESH, P_B0, P_TE_AMP, P_TE_PHASE, P_CASE, P_COS_BB, P_SIN_BB) = range(17)
-N_MESH_PARAMS = 17
+ P_C_MESH, P_B0, P_TE_AMP, P_TE_PHASE, P_CASE, P_COS_BB, P_SIN_BB, P_L0, P_INV_L0, P_INV_L0_SQ, P_U_MAX,
+ P_INV_U_MAX) = range(22)
+# The operating geometry near the nominal centre distance l0 as polynomials in s = u / U_MAX, u = l^2/l0^2 - 1
+# (see :func:`geometry_polynomials`): l0/l, sin(alpha) and the involute change tan(alpha) - alpha - inv(alpha0).
+GEOMETRY_U_MAX = 2.0e-3  # |u| covered by the polynomials: |l - l0| up to 1e-3 l0 (0.16 mm on the paper's gears,
+                         # four times the static offset under the paper's load)
+GEOMETRY_DEGREE = 7  # fixed: the polynomials are evaluated by the unrolled Estrin scheme of _poly7
+P_POLY_L0_OVER_L = 22
+P_POLY_SIN_ALPHA = P_POLY_L0_OVER_L + GEOMETRY_DEGREE + 1
+P_POLY_INVOLUTE = P_POLY_SIN_ALPHA + GEOMETRY_DEGREE + 1
+N_MESH_PARAMS = P_POLY_INVOLUTE + GEOMETRY_DEGREE + 1
 # Layout of the diagnostics vector ``diag`` written by :func:`nonlinear_forces`.
 D_DELTA, D_DELTA_RATE, D_FORCE, D_STIFFNESS, D_BACKLASH, D_CENTRE, D_STATE, D_FX, D_FY, D_FZ = range(10)
 N_DIAG = 10
@@ -90,7 +99,46 @@ def pack_mesh_parameters(model) -> np.ndarray:
     mp[P_B0], mp[P_TE_AMP], mp[P_TE_PHASE] = mesh.half_backlash, mesh.te_amplitude, mesh.te_phase
     mp[P_CASE] = model.case_code
     mp[P_COS_BB], mp[P_SIN_BB] = math.cos(mesh.base_helix_angle), math.sin(mesh.base_helix_angle)
+    l0 = mesh.centre_distance
+    mp[P_L0], mp[P_INV_L0], mp[P_INV_L0_SQ] = l0, 1.0 / l0, 1.0 / (l0 * l0)
+    mp[P_U_MAX], mp[P_INV_U_MAX] = GEOMETRY_U_MAX, 1.0 / GEOMETRY_U_MAX
+    polys = geometry_polynomials(mp[P_RB_SUM] / l0, mp[P_INV_ALPHA0])
+    for start, coefficients in zip((P_POLY_L0_OVER_L, P_POLY_SIN_ALPHA, P_POLY_INVOLUTE), polys):
+        mp[start:start + GEOMETRY_DEGREE + 1] = coefficients
     return mp
+
+
+def exact_geometry(u, cos_alpha0, inv_alpha0):
+    """(l0/l, sin(alpha), tan(alpha) - alpha - inv(alpha0)) at u = l^2/l0^2 - 1 (arrays), from Eq. 2 and 10-11
+    with cos(alpha) = (rb1 + rb2)/l, cos_alpha0 = (rb1 + rb2)/l0."""
+    l0_over_l = 1.0 / np.sqrt(1.0 + u)
+    cos_alpha = np.minimum(cos_alpha0 * l0_over_l, 1.0)
+    sin_alpha = np.sqrt(1.0 - cos_alpha * cos_alpha)
+    return l0_over_l, sin_alpha, sin_alpha / cos_alpha - np.arccos(cos_alpha) - inv_alpha0
+
+
+def geometry_polynomials(cos_alpha0, inv_alpha0) -> list[np.ndarray]:
+    """Power-series coefficients (lowest first, GEOMETRY_DEGREE + 1 each) in s = u / GEOMETRY_U_MAX of the three
+    functions of :func:`exact_geometry`, by Chebyshev interpolation on |u| <= GEOMETRY_U_MAX. Why: near l0 they
+    replace a square root, a division and an arccos on every step by three short polynomials; all three are
+    analytic out to u = cos(alpha0)^2 - 1 (alpha = 0), far beyond the interval, so degree 7 reaches rounding
+    level (tested against the exact formulas)."""
+    polys = []
+    for i in range(3):
+        cheb = np.polynomial.chebyshev.chebinterpolate(
+            lambda s: exact_geometry(s * GEOMETRY_U_MAX, cos_alpha0, inv_alpha0)[i], GEOMETRY_DEGREE)
+        polys.append(np.polynomial.chebyshev.cheb2poly(cheb))
+    return polys
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _poly7(mp, start, s):
+    """sum of mp[start + i] s^i, i = 0..7, by Estrin's scheme (three multiply-add levels instead of Horner's
+    seven: the geometry is on the step's critical path)."""
+    s2 = s * s
+    low = (mp[start] + mp[start + 1] * s) + s2 * (mp[start + 2] + mp[start + 3] * s)
+    high = (mp[start + 4] + mp[start + 5] * s) + s2 * (mp[start + 6] + mp[start + 7] * s)
+    return low + (s2 * s2) * high
 
 
 def pack_bearing_parameters(model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -130,20 +178,34 @@ def nonlinear_forces(y, yd, mesh_phase, mesh_omega, mp, table, bk, bc, bcl, Q, d
     drive = mp[P_DRIVE]
     b0 = mp[P_B0]
     # Eq. 2: centre distance; Eq. 2, 6 and 10-11 in the coupled case: line of action and backlash follow it.
-    cx = mp[P_L0_COS] + y[Y_DX]
-    cy = mp[P_L0_SIN] + y[Y_DY]
-    centre = math.sqrt(cx * cx + cy * cy)
+    dx = y[Y_DX]
+    dy = y[Y_DY]
+    cx = mp[P_L0_COS] + dx
+    cy = mp[P_L0_SIN] + dy
+    u = (dx * (2.0 * mp[P_L0_COS] + dx) + dy * (2.0 * mp[P_L0_SIN] + dy)) * mp[P_INV_L0_SQ]  # l^2/l0^2 - 1
+    near = abs(u) <= mp[P_U_MAX]
+    if near:
+        s = u * mp[P_INV_U_MAX]
+        inv_centre = _poly7(mp, P_POLY_L0_OVER_L, s) * mp[P_INV_L0]
+        centre = (cx * cx + cy * cy) * inv_centre
+    else:
+        centre = math.sqrt(cx * cx + cy * cy)
+        inv_centre = 1.0 / centre
     if int(mp[P_CASE]) == CASE_COUPLED:
-        ca = mp[P_RB_SUM] / centre  # cos(alpha(t))
-        if ca > 1.0:
-            ca = 1.0
-        sa = math.sqrt(1.0 - ca * ca)
-        alpha = math.acos(ca)
-        half_backlash = b0 + (mp[P_RB_SUM] * (sa / ca - alpha - mp[P_INV_ALPHA0]))  # b(t)/2, Eq. 10-11
+        ca = mp[P_RB_SUM] * inv_centre  # cos(alpha(t))
+        if near:
+            sa = _poly7(mp, P_POLY_SIN_ALPHA, s)
+            involute_change = _poly7(mp, P_POLY_INVOLUTE, s)
+        else:
+            if ca > 1.0:
+                ca = 1.0
+            sa = math.sqrt(1.0 - ca * ca)
+            involute_change = sa / ca - math.acos(ca) - mp[P_INV_ALPHA0]
+        half_backlash = b0 + mp[P_RB_SUM] * involute_change  # b(t)/2, Eq. 10-11
         if half_backlash < 0.0:
             half_backlash = 0.0
-        cpsi = cx / centre
-        spsi = cy / centre
+        cpsi = cx * inv_centre
+        spsi = cy * inv_centre
         # phi = alpha - drive * psi
         cphi = ca * cpsi + drive * sa * spsi
         sphi = sa * cpsi - drive * ca * spsi
@@ -153,8 +215,10 @@ def nonlinear_forces(y, yd, mesh_phase, mesh_omega, mp, table, bk, bc, bcl, Q, d
         sphi = mp[P_SIN_PHI0]
     # Eq. 4-5: deflection along the line of action, less the transmission error.
     te_arg = mesh_phase + mp[P_TE_PHASE]
-    delta = cphi * y[Y_A] + sphi * y[Y_B] + y[Y_C] - mp[P_TE_AMP] * math.sin(te_arg)
-    delta_rate = cphi * yd[Y_A] + sphi * yd[Y_B] + yd[Y_C] - mp[P_TE_AMP] * mesh_omega * math.cos(te_arg)
+    sin_te = math.sin(te_arg)
+    cos_te = math.cos(te_arg)
+    delta = cphi * y[Y_A] + sphi * y[Y_B] + y[Y_C] - mp[P_TE_AMP] * sin_te
+    delta_rate = cphi * yd[Y_A] + sphi * yd[Y_B] + yd[Y_C] - mp[P_TE_AMP] * mesh_omega * cos_te
     k_m = mp[P_K_MEAN] + mp[P_K_AMP] * tvms_shape(table, mesh_phase)
     # Eq. 7, 12, 14-15: dead zone, separation; damping acts while the teeth are in contact.
     f = dead_zone(delta, half_backlash)

@@ -14,7 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..numerics import hermite_slope_weights, hermite_weights
+from ..numerics import drop_stale_cache, hermite_slope_weights, hermite_weights
 from .forces import (D_BACKLASH, D_DELTA, N_DIAG, N_FORCE_ROWS, N_PROJ, P_COS_PHI0, P_K_MEAN, P_SIN_PHI0, Y_A, Y_B,
                      Y_BEARING, Y_C, Y_DX, Y_DY,
                      nominal_mesh_deflection, nonlinear_forces, write_channels)
@@ -76,6 +76,11 @@ def _modal_force(rows, Q, g_static, g):
 @njit(cache=True, error_model="numpy", inline="always")
 def _check(y, yd, bound):
     """Index of the first projection that is non-finite or beyond its ``bound[r]`` (-1: all fine); status."""
+    fine = True
+    for r in range(y.shape[0]):  # branch-free first pass (a NaN fails both comparisons)
+        fine &= (abs(y[r]) <= bound[r]) & (abs(yd[r]) < math.inf)
+    if fine:
+        return -1, STATUS_OK
     for r in range(y.shape[0]):
         if not (math.isfinite(y[r]) and math.isfinite(yd[r])):
             return r, STATUS_NONFINITE
@@ -186,6 +191,10 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     zend = np.empty(n_imp)
     kappa = np.zeros(n_imp)
     act = np.empty(n_imp, dtype=np.int64)
+    bearings_implicit = False
+    for c in range(n_imp):
+        kappa[c] = kappa_prev[c]
+        bearings_implicit |= c > 0 and kappa_prev[c] != 0.0
     A = np.empty((n_imp, n_imp))
     rhs = np.empty(n_imp)
     cphi0 = mp[P_COS_PHI0]
@@ -220,13 +229,14 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
             until_sample = substeps
         until_sample -= 1
         # Split the remainder: the springs it cancels (kappa z rho) go implicit, the rest stays explicit. One
-        # pass over the implicit coordinates sets kappa, the active list and Q, and keeps the explicit history
-        # consistent where a spring moved between the explicit and implicit parts.
+        # pass over the implicit coordinates sets kappa, the active list and Q; where a spring moved between the
+        # explicit and implicit parts (rare: kappa changed), the explicit history is made consistent with it.
         n_act = 0
         if implicit:
             z[0] = nominal_mesh_deflection(y, cphi0, sphi0)
             k0 = mp[P_K_MEAN] if abs(diag[D_DELTA]) < 0.5 * diag[D_BACKLASH] else 0.0  # strictly inside
             kappa[0] = k0
+            changed = k0 != kappa_prev[0]
             if k0 != 0.0:
                 act[0] = 0
                 n_act = 1
@@ -234,27 +244,32 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                 Q[Y_A] -= kz * cphi0
                 Q[Y_B] -= kz * sphi0
                 Q[Y_C] -= kz
+            # The bearings' pass is skipped while every bearing is outside its clearance and was so at the last
+            # step (the usual loaded state): their kappa stays zero.
+            n_inside = 0
             for j in range(12):
-                x = y[Y_BEARING + j]
-                z[1 + j] = x
-                if abs(x) < bcl[j]:
-                    kappa[1 + j] = bk[j]
-                    act[n_act] = 1 + j
-                    n_act += 1
-                    Q[Y_BEARING + j] -= bk[j] * x
-                else:
-                    kappa[1 + j] = 0.0
-            if has_prev:
+                n_inside += abs(y[Y_BEARING + j]) < bcl[j]
+            if n_inside > 0 or bearings_implicit:
+                for j in range(12):
+                    x = y[Y_BEARING + j]
+                    z[1 + j] = x
+                    if abs(x) < bcl[j]:
+                        kappa[1 + j] = bk[j]
+                        act[n_act] = 1 + j
+                        n_act += 1
+                        Q[Y_BEARING + j] -= bk[j] * x
+                    else:
+                        kappa[1 + j] = 0.0
+                    changed |= kappa[1 + j] != kappa_prev[1 + j]
+            bearings_implicit = n_inside > 0
+            if changed:
                 for c in range(n_imp):
                     dk = kappa[c] - kappa_prev[c]
-                    if dk != 0.0:
+                    if dk != 0.0 and has_prev:
                         zpc = nominal_mesh_deflection(y_prev, cphi0, sphi0) if c == 0 else y_prev[Y_BEARING + c - 1]
                         dkz = dk * zpc
                         for i in range(nm):
                             ge_prev[i] -= dkz * irows[c, i]
-                    kappa_prev[c] = kappa[c]
-            else:
-                for c in range(n_imp):
                     kappa_prev[c] = kappa[c]
         _modal_force(rows, Q, g_static, ge)
         if n_act > 0 or gi_live:  # gi stays zero while no spring is active
@@ -270,7 +285,17 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                 eta0[i] = eta[i]
                 eta_dot0[i] = eta_dot[i]
         _advance(eta, eta_dot, ge, ge_prev, gi, E, G)
-        if n_act > 0:
+        if n_act == 1:
+            # One active spring (the usual case: a separated mesh): the system below is a scalar.
+            c = act[0]
+            s = 0.0
+            for i in range(nm):
+                s += irows[c, i] * eta[i]
+            kz = kappa[c] * s / (1.0 - W[c, c] * kappa[c])
+            for i in range(nm):
+                eta[i] += G[1, i] * kz * irows[c, i]
+                eta_dot[i] += G[3, i] * kz * irows[c, i]
+        elif n_act > 1:
             # (I - W kappa) z_{k+1} = rho^T a  on the active implicit coordinates.
             for a in range(n_act):
                 ca = act[a]
@@ -322,3 +347,14 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
         return status, bad, t
     clock[0] = t
     return STATUS_OK, -1, t
+
+
+def _kernel_sources() -> list[str]:
+    """The files whose code or constants run_chunk compiles in."""
+    from .. import numerics, signals
+    from ..model import mesh
+    from . import forces
+    return [__file__, forces.__file__, mesh.__file__, numerics.__file__, signals.__file__]
+
+
+drop_stale_cache(run_chunk, _kernel_sources())
