@@ -56,7 +56,9 @@ import numba
 import numpy as np
 from scipy.optimize import brentq
 
-from ..numerics import hermite_weights
+from .. import numerics
+from ..numerics import drop_stale_cache, hermite_weights
+from . import mesh as _mesh
 from .mesh import dead_zone
 
 __all__ = [
@@ -411,6 +413,10 @@ _FAIL_QUANTITY = {
     1: "dte (x) became non-finite",
     2: "dte_rate (x_dot) became non-finite",
 }
+
+
+# _run_kernel compiles in the Hermite weights and the dead zone (other files): see drop_stale_cache.
+drop_stale_cache(_run_kernel, [__file__, numerics.__file__, _mesh.__file__])
 
 
 class LumpedSimulator:

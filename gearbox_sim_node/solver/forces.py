@@ -24,7 +24,9 @@ import math
 import numpy as np
 from numba import njit
 
-from .. import signals as sg
+from .. import numerics, signals as sg
+from ..model import mesh as _mesh
+from ..numerics import drop_stale_cache
 from ..model.mesh import dead_zone, fill_mesh_direction
 
 # Rows of the projection y (and of the generalised force Q). The rows that carry a force, and whose rates the
@@ -277,6 +279,11 @@ def write_channels(y, torsion, diag, speed_rpm, mesh_phase, row):
     row[sg.COL_CONTACT_STATE] = diag[D_STATE]
     row[sg.COL_SPEED] = speed_rpm
     row[sg.COL_MESH_PHASE] = mesh_phase
+
+
+# The force law compiles in the dead zone (model/mesh.py), the channel writer the layout of signals.py.
+drop_stale_cache(nonlinear_forces, [__file__, _mesh.__file__, numerics.__file__])
+drop_stale_cache(write_channels, [__file__, sg.__file__])
 
 
 class ForceLaw:
