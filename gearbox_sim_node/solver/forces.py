@@ -26,8 +26,8 @@ from numba import njit
 
 from .. import numerics, signals as sg
 from ..model import mesh as _mesh
-from ..numerics import drop_stale_cache
 from ..model.mesh import dead_zone, fill_mesh_direction
+from ..numerics import drop_stale_cache
 
 # Rows of the projection y (and of the generalised force Q). The rows that carry a force, and whose rates the
 # law reads, come first (``N_FORCE_ROWS``); the centre-line offsets only move the mesh geometry.
@@ -185,7 +185,7 @@ def nonlinear_forces(y, yd, mesh_phase, mesh_omega, mp, table, bk, bc, bcl, Q, d
     cx = mp[P_L0_COS] + dx
     cy = mp[P_L0_SIN] + dy
     u = (dx * (2.0 * mp[P_L0_COS] + dx) + dy * (2.0 * mp[P_L0_SIN] + dy)) * mp[P_INV_L0_SQ]  # l^2/l0^2 - 1
-    near = abs(u) <= mp[P_U_MAX]
+    near = abs(u) <= mp[P_U_MAX]  # near l0: the polynomials of geometry_polynomials; farther: the formulas
     if near:
         s = u * mp[P_INV_U_MAX]
         inv_centre = _poly7(mp, P_POLY_L0_OVER_L, s) * mp[P_INV_L0]
