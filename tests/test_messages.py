@@ -57,3 +57,26 @@ def test_joint_state_and_wrench_match_rclpy(t_ns, frame_id):
     w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = 1.5, -2.0, 3e3
     ours = wrench_stamped_cdr(t_ns, frame_id, (1.5, -2.0, 3e3))
     assert len(ours) == len(serialize_message(w)) and deserialize_message(ours, WrenchStamped) == w
+
+
+@pytest.mark.parametrize("channels", [("pinion_torsion", "wheel_torsion", "dte"),  # adjacent: taken as a view
+                                      ("dte", "pinion_torsion", "mesh_force", "speed_rpm")])  # scattered, reordered
+def test_batched_rows_carry_the_named_channels(channels):
+    """A batched message's columns are time and the named channels, whatever their order in signals.CHANNELS."""
+    import dataclasses  # noqa: PLC0415
+
+    from gearbox_sim_node.ros.messages import BatchedBuilder, table_from_message  # noqa: PLC0415
+    from gearbox_sim_node.ros.topics import load_topics  # noqa: PLC0415
+
+    spec = dataclasses.replace(load_topics().one("batched"), channels=channels, batch_samples=40)
+    rng = np.random.default_rng(7)
+    time = 1e-4 * np.arange(100)
+    data = rng.standard_normal((100, sg.N_CHANNELS))
+    builder = BatchedBuilder(spec)
+    messages = builder.add(time[:30], data[:30]) + builder.add(time[30:], data[30:]) + builder.flush()
+    tables = [table_from_message(deserialize_message(m, Float64MultiArray))[1] for _, _, m in messages]
+    assert [len(t) for t in tables] == [40, 40, 20]
+    rows = np.concatenate(tables)
+    np.testing.assert_array_equal(rows[:, 0], time)
+    for k, name in enumerate(channels):
+        np.testing.assert_array_equal(rows[:, 1 + k], data[:, sg.CHANNEL_INDEX[name]])

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 
+import numpy as np
 import pytest
 
 from gearbox_sim_node.model.config import ConfigError, load_config
@@ -95,3 +96,36 @@ def test_the_worker_thread_is_pinned_to_kernel_cpu(tmp_path):
 def test_a_kernel_cpu_the_machine_lacks_is_refused_with_the_accepted_range(tmp_path):
     with pytest.raises(ConfigError, match=r"kernel_cpu: got .*; accepted: -1 \(not pinned\) or a CPU"):
         _session(tmp_path, kernel_cpu=os.cpu_count() or 1)
+
+
+def test_status_fractions_count_the_samples_sent(tmp_path):
+    """separation_fraction and bearing_clearance_fraction of the status entry equal the fractions of the samples
+    sent since the last entry in which the teeth are apart, or some bearing sits inside its clearance (Eq. 21,
+    counted here with model.bearing.inside_clearance from the configuration)."""
+    from gearbox_sim_node import signals as sg  # noqa: PLC0415
+    from gearbox_sim_node.model.bearing import inside_clearance  # noqa: PLC0415
+
+    cfg = load_config(overrides={"model.fidelity": "fe", "load.input_torque": 10.0})
+    sim = make_simulator(cfg, speed_rpm=3000.0)
+    session = StreamSession(sim, load_topics(), bag_dir=tmp_path, chunk_samples=CHUNK, compression="none",
+                            record_idle=True)
+    session.status_entries()  # starts the window
+    chunks = []
+    original = session._count
+
+    def count(chunk):
+        chunks.append(chunk)
+        original(chunk)
+
+    session._count = count
+    for _ in range(6):
+        session.step(overlap=False)
+    values = session.status_entries()[0]["values"]
+    session.close()
+    data = np.concatenate([c.data for c in chunks])
+    bearings = data[:, sg.COL_BEARING0:sg.COL_BEARING0 + 12]
+    clearance = float(np.mean(inside_clearance(bearings, cfg["bearings"])))
+    separated = float(np.mean(data[:, sg.COL_CONTACT_STATE] == 0.0))
+    assert 0.0 < clearance < 1.0  # the light load puts the bearings in and out of their clearances
+    assert values["bearing_clearance_fraction"] == pytest.approx(clearance, abs=1e-12)
+    assert values["separation_fraction"] == pytest.approx(separated, abs=1e-12)

@@ -125,16 +125,20 @@ class BatchedBuilder:
     def __init__(self, spec: TopicSpec):
         self.spec = spec
         self.columns = [sg.CHANNEL_INDEX[c] for c in spec.channels]
+        first = self.columns[0] if self.columns else 0
+        if self.columns == list(range(first, first + len(self.columns))):
+            self.columns = slice(first, first + len(self.columns))  # a view: half the cost of a fancy index
+        self._n_columns = len(spec.channels)
         self._pending: list[np.ndarray] = []
         self._n_pending = 0
 
     def add(self, time: np.ndarray, data: np.ndarray) -> list[tuple[str, int, bytes]]:
         if not self._n_pending and len(time) == self.spec.batch_samples:  # the usual case: chunk = batch
-            block = np.empty((len(time), 1 + len(self.columns)))
+            block = np.empty((len(time), 1 + self._n_columns))
             block[:, 0] = time
             block[:, 1:] = data[:, self.columns]
             return [self._message(block)]
-        block = np.empty((len(time), 1 + len(self.columns)))
+        block = np.empty((len(time), 1 + self._n_columns))
         block[:, 0] = time
         block[:, 1:] = data[:, self.columns]
         self._pending.append(block)
