@@ -56,4 +56,9 @@ def inside_clearance(translations: np.ndarray, bearings: dict) -> np.ndarray:
     clearance dead zone (Eq. 21): |x|, |y| < b1 or |z| < b2. ``bearings`` is the config's bearings section."""
     clear = BearingElement.from_config(bearings).translational_clearance
     t = np.asarray(translations, dtype=float)
-    return np.any(np.abs(t) < np.tile(clear, t.shape[1] // 3), axis=1)
+    return any_inside(t, np.tile(clear, t.shape[1] // 3))
+
+
+def any_inside(translations: np.ndarray, clearances: np.ndarray) -> np.ndarray:
+    """:func:`inside_clearance` with the clearance of every column given ((c,) m, e.g. the kernel's ``bcl``)."""
+    return np.any(np.abs(translations) < clearances, axis=1)

@@ -201,9 +201,10 @@ class DecimatedBuilder:
 
     def _joint_state(self, t_ns, row) -> bytes:
         omega = 2.0 * math.pi * float(row[sg.COL_SPEED]) / 60.0
+        # velocities: the nominal rigid-body speeds (the wheel turns the other way)
         return joint_state_cdr(t_ns, self.spec.frame_id, JOINT_NAMES,
                                (float(row[sg.COL_PINION_TORSION]), float(row[sg.COL_WHEEL_TORSION])),
-                               (omega, -omega / self.gear_ratio))  # nominal rigid-body speeds (the wheel turns the other way)
+                               (omega, -omega / self.gear_ratio))
 
     def _wrench(self, t_ns, row) -> bytes:
         i = sg.CHANNEL_INDEX["mesh_force_x"]

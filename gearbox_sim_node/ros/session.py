@@ -25,6 +25,7 @@ import yaml
 
 from .. import __version__
 from .. import signals as sg
+from ..model.bearing import any_inside
 from ..model.config import ConfigError, flatten
 from ..record import RECORDING_METADATA, BagWriter
 from ..solver.programs import Program
@@ -316,9 +317,9 @@ class StreamSession:
         w.samples += len(chunk.time)
         w.separated += int(np.count_nonzero(chunk.data[:, sg.COL_CONTACT_STATE] == 0.0))
         if self.sim.model.case != "tooth_only" and self.sim.model.config["model"]["fidelity"] == "fe":
-            # The kernel's own clearances of the 12 bearing translations (Eq. 21), as inside_clearance reads them.
+            # the kernel's own clearances of the 12 bearing translations: nothing rebuilt per chunk
             bearings = chunk.data[:, sg.COL_BEARING0:sg.COL_BEARING0 + 12]
-            w.in_clearance += int(np.count_nonzero((np.abs(bearings) < self.sim.law.bcl).any(axis=1)))
+            w.in_clearance += int(np.count_nonzero(any_inside(bearings, self.sim.law.bcl)))
 
     def _finish_program(self, out: list) -> None:
         for m in getattr(self.program, "final_markers", []):

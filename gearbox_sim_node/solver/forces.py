@@ -24,7 +24,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .. import numerics, signals as sg
+from .. import signals as sg
 from ..model import mesh as _mesh
 from ..model.mesh import dead_zone, fill_mesh_direction
 from ..numerics import drop_stale_cache
@@ -39,14 +39,13 @@ PROJECTION_LABELS = ("mesh deflection (cos part)", "mesh deflection (sin part)",
                      "centre-line offset x", "centre-line offset y")
 # Layout of the float parameter vector ``mp`` (built by :func:`pack_mesh_parameters`).
 (P_RB_SUM, P_L0_COS, P_L0_SIN, P_ALPHA0, P_INV_ALPHA0, P_DRIVE, P_COS_PHI0, P_SIN_PHI0, P_K_MEAN, P_K_AMP,
- P_C_MESH, P_B0, P_TE_AMP, P_TE_PHASE, P_CASE, P_COS_BB, P_SIN_BB, P_L0, P_INV_L0, P_INV_L0_SQ, P_U_MAX,
- P_INV_U_MAX) = range(22)
+ P_C_MESH, P_B0, P_TE_AMP, P_TE_PHASE, P_CASE, P_COS_BB, P_SIN_BB, P_INV_L0, P_INV_L0_SQ) = range(19)
 # The operating geometry near the nominal centre distance l0 as polynomials in s = u / U_MAX, u = l^2/l0^2 - 1
 # (see :func:`geometry_polynomials`): l0/l, sin(alpha) and the involute change tan(alpha) - alpha - inv(alpha0).
 GEOMETRY_U_MAX = 2.0e-3  # |u| covered by the polynomials: |l - l0| up to 1e-3 l0 (0.16 mm on the paper's gears,
                          # four times the static offset under the paper's load)
 GEOMETRY_DEGREE = 7  # fixed: the polynomials are evaluated by the unrolled Estrin scheme of _poly7
-P_POLY_L0_OVER_L = 22
+P_POLY_L0_OVER_L = 19
 P_POLY_SIN_ALPHA = P_POLY_L0_OVER_L + GEOMETRY_DEGREE + 1
 P_POLY_INVOLUTE = P_POLY_SIN_ALPHA + GEOMETRY_DEGREE + 1
 N_MESH_PARAMS = P_POLY_INVOLUTE + GEOMETRY_DEGREE + 1
@@ -102,8 +101,7 @@ def pack_mesh_parameters(model) -> np.ndarray:
     mp[P_CASE] = model.case_code
     mp[P_COS_BB], mp[P_SIN_BB] = math.cos(mesh.base_helix_angle), math.sin(mesh.base_helix_angle)
     l0 = mesh.centre_distance
-    mp[P_L0], mp[P_INV_L0], mp[P_INV_L0_SQ] = l0, 1.0 / l0, 1.0 / (l0 * l0)
-    mp[P_U_MAX], mp[P_INV_U_MAX] = GEOMETRY_U_MAX, 1.0 / GEOMETRY_U_MAX
+    mp[P_INV_L0], mp[P_INV_L0_SQ] = 1.0 / l0, 1.0 / (l0 * l0)
     polys = geometry_polynomials(mp[P_RB_SUM] / l0, mp[P_INV_ALPHA0])
     for start, coefficients in zip((P_POLY_L0_OVER_L, P_POLY_SIN_ALPHA, P_POLY_INVOLUTE), polys):
         mp[start:start + GEOMETRY_DEGREE + 1] = coefficients
@@ -185,9 +183,9 @@ def nonlinear_forces(y, yd, mesh_phase, mesh_omega, mp, table, bk, bc, bcl, Q, d
     cx = mp[P_L0_COS] + dx
     cy = mp[P_L0_SIN] + dy
     u = (dx * (2.0 * mp[P_L0_COS] + dx) + dy * (2.0 * mp[P_L0_SIN] + dy)) * mp[P_INV_L0_SQ]  # l^2/l0^2 - 1
-    near = abs(u) <= mp[P_U_MAX]  # near l0: the polynomials of geometry_polynomials; farther: the formulas
+    near = abs(u) <= GEOMETRY_U_MAX  # near l0: the polynomials of geometry_polynomials; farther: the formulas
     if near:
-        s = u * mp[P_INV_U_MAX]
+        s = u * (1.0 / GEOMETRY_U_MAX)
         inv_centre = _poly7(mp, P_POLY_L0_OVER_L, s) * mp[P_INV_L0]
         centre = (cx * cx + cy * cy) * inv_centre
     else:
@@ -282,7 +280,7 @@ def write_channels(y, torsion, diag, speed_rpm, mesh_phase, row):
 
 
 # The force law compiles in the dead zone (model/mesh.py), the channel writer the layout of signals.py.
-drop_stale_cache(nonlinear_forces, [__file__, _mesh.__file__, numerics.__file__])
+drop_stale_cache(nonlinear_forces, [__file__, _mesh.__file__])
 drop_stale_cache(write_channels, [__file__, sg.__file__])
 
 
