@@ -64,7 +64,7 @@ load:
 
 solver:
   sample_rate_hz: 20000.0       # output samples per second of simulated time
-  substeps: 5                   # integration steps per output sample (step = 1/(sample_rate*substeps) = 10 us);
-                                # 3 runs about 1.7x faster at about 1.7 % Poincare scatter in impacting regimes
+  substeps: 4                   # integration steps per output sample (step = 1/(sample_rate*substeps) = 12.5 us);
+                                # the Poincare points converge at third order in the step (README: The solver)
   modal_cutoff_hz: 20000.0      # keep the linear modes below this frequency
   max_displacement: 1.0e-3      # m; any nonlinear DOF beyond this is reported as a numerical blow-up

@@ -165,20 +165,49 @@ def test_fast_kernel_converges_to_scipy_reference(case):
     assert errors[3] < 2e-3 * scale, (errors, scale)
 
 
-def test_implicit_contact_springs_beat_the_explicit_scheme():
-    """Treating the springs that the force law cancels (separated mesh, bearing in clearance) implicitly makes
-    the default step several times more accurate in an impacting periodic regime; both schemes converge to the
-    same solution."""
+def _periodic_impacting_strobes(substeps, implicit=True, events=True):
+    """The last 46 DTE strobes of a period-1 orbit with tooth separation every mesh period (uncoupled case,
+    30 N m, 3000 r/min: the teeth are apart ~19 % of the time), after 300 mesh periods from the equilibrium."""
     model = GearboxModel(load_config(overrides=["model.case=uncoupled", "load.input_torque=30"]))
+    sim = Simulator(model, speed_rpm=3000.0, substeps=substeps, implicit_contacts=implicit, contact_events=events)
+    chunk = sim.run_mesh_periods(300)
+    assert np.mean(chunk.channel("contact_state")[-2000:] == 0) > 0.1  # the teeth do separate
+    return chunk.strobe("dte")[-46:]
 
-    def strobes(substeps, implicit):
-        sim = Simulator(model, speed_rpm=3000.0, substeps=substeps, implicit_contacts=implicit)
-        chunk = sim.run_mesh_periods(300)
-        assert np.mean(chunk.channel("contact_state")[-2000:] == 0) > 0.1  # the teeth do separate
-        return chunk.strobe("dte")[-46:]
 
-    fine = strobes(64, True)
-    assert np.max(np.abs(strobes(64, False) - fine)) < 1e-3 * np.ptp(fine) + 2e-9
-    err_implicit = np.max(np.abs(strobes(5, True) - fine))
-    err_explicit = np.max(np.abs(strobes(5, False) - fine))
-    assert err_implicit < err_explicit / 3, (err_implicit, err_explicit)
+def test_implicit_contact_springs_converge_to_the_explicit_scheme_and_are_more_accurate():
+    """Treating the springs that the force law cancels (separated mesh, bearing in clearance) implicitly gives
+    the same solution as keeping them explicit, and is more accurate at the default step in an impacting
+    regime (measured: 6.2 nm against 8.3 nm; before the contact events were corrected the gap was threefold)."""
+    fine = _periodic_impacting_strobes(64)
+    assert np.max(np.abs(_periodic_impacting_strobes(64, implicit=False) - fine)) < 2e-11
+    err_implicit = np.max(np.abs(_periodic_impacting_strobes(4) - fine))
+    err_explicit = np.max(np.abs(_periodic_impacting_strobes(4, implicit=False) - fine))
+    assert err_implicit < err_explicit, (err_implicit, err_explicit)
+
+
+def test_poincare_points_converge_at_third_order_through_contact_events():
+    """With the steps in which the teeth meet or part corrected for the force after the crossing, the strobes
+    of an impacting period-1 orbit converge at third order in the step (error ratio ~9 per halving, measured
+    9.7 and 9.0); left uncorrected, at first to second order (2.7 and 2.6), five times worse at the default
+    step."""
+    fine = _periodic_impacting_strobes(128)
+    corrected = [np.max(np.abs(_periodic_impacting_strobes(s) - fine)) for s in (4, 8, 16)]
+    plain = [np.max(np.abs(_periodic_impacting_strobes(s, events=False) - fine)) for s in (4, 8, 16)]
+    assert corrected[0] / corrected[1] > 6 and corrected[1] / corrected[2] > 6, corrected
+    assert plain[0] / plain[1] < 3.5 and plain[1] / plain[2] < 3.5, plain
+    assert corrected[0] < plain[0] / 3, (corrected, plain)
+
+
+def test_poincare_points_converge_at_third_order_in_a_smooth_regime():
+    """Coupled case at 4000 r/min, where the teeth hardly part (1 % of the time): the exponential Adams-Bashforth
+    3 remainder and the exact modal propagation give an error ratio of ~8 per halving of the step (measured 7.8
+    and 7.5)."""
+    model = GearboxModel(load_config())
+
+    def strobes(substeps):
+        return Simulator(model, speed_rpm=4000.0, substeps=substeps).run_mesh_periods(20.5).strobe("dte")[:20]
+
+    fine = strobes(128)
+    errors = [np.max(np.abs(strobes(s) - fine)) for s in (4, 8, 16)]
+    assert errors[0] / errors[1] > 6 and errors[1] / errors[2] > 6, errors

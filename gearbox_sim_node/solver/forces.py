@@ -50,8 +50,9 @@ P_POLY_SIN_ALPHA = P_POLY_L0_OVER_L + GEOMETRY_DEGREE + 1
 P_POLY_INVOLUTE = P_POLY_SIN_ALPHA + GEOMETRY_DEGREE + 1
 N_MESH_PARAMS = P_POLY_INVOLUTE + GEOMETRY_DEGREE + 1
 # Layout of the diagnostics vector ``diag`` written by :func:`nonlinear_forces`.
-D_DELTA, D_DELTA_RATE, D_FORCE, D_STIFFNESS, D_BACKLASH, D_CENTRE, D_STATE, D_FX, D_FY, D_FZ = range(10)
-N_DIAG = 10
+(D_DELTA, D_DELTA_RATE, D_FORCE, D_STIFFNESS, D_BACKLASH, D_CENTRE, D_STATE, D_FX, D_FY, D_FZ, D_COS_PHI,
+ D_SIN_PHI) = range(12)
+N_DIAG = 12
 CASE_TOOTH_ONLY, CASE_UNCOUPLED, CASE_COUPLED = 0, 1, 2
 
 
@@ -252,6 +253,8 @@ def nonlinear_forces(y, yd, mesh_phase, mesh_omega, mp, table, bk, bc, bcl, Q, d
     diag[D_BACKLASH] = 2.0 * half_backlash
     diag[D_CENTRE] = centre
     diag[D_STATE] = state
+    diag[D_COS_PHI] = cphi
+    diag[D_SIN_PHI] = sphi
     # Eq. 9 with the drive sign: the force of the pinion on the wheel is F_d n.
     diag[D_FX] = force * mp[P_COS_BB] * sphi
     diag[D_FY] = force * drive * mp[P_COS_BB] * cphi
@@ -259,24 +262,26 @@ def nonlinear_forces(y, yd, mesh_phase, mesh_omega, mp, table, bk, bc, bcl, Q, d
 
 
 @njit(cache=True, error_model="numpy")
-def write_channels(y, torsion, diag, speed_rpm, mesh_phase, row):
-    """Fill one output row (``signals.CHANNELS`` order)."""
-    row[sg.COL_PINION_TORSION] = torsion[0]
-    row[sg.COL_WHEEL_TORSION] = torsion[1]
-    row[sg.COL_DTE] = diag[D_DELTA]
-    row[sg.COL_DTE_RATE] = diag[D_DELTA_RATE]
+def write_channels(y, torsion, diag, speed_rpm, mesh_phase, table, i, c0):
+    """Fill row ``i`` of ``table`` from column ``c0`` on with the channels (``signals.CHANNELS`` order). The row is
+    addressed by index, not passed as a view: a view made per sample in the kernel's loop costs two atomic
+    reference-count updates."""
+    table[i, c0 + sg.COL_PINION_TORSION] = torsion[0]
+    table[i, c0 + sg.COL_WHEEL_TORSION] = torsion[1]
+    table[i, c0 + sg.COL_DTE] = diag[D_DELTA]
+    table[i, c0 + sg.COL_DTE_RATE] = diag[D_DELTA_RATE]
     for j in range(12):
-        row[sg.COL_BEARING0 + j] = y[Y_BEARING + j]
-    row[sg.COL_MESH_FORCE] = diag[D_FORCE]
-    row[sg.COL_MESH_FORCE + 1] = diag[D_FX]
-    row[sg.COL_MESH_FORCE + 2] = diag[D_FY]
-    row[sg.COL_MESH_FORCE + 3] = diag[D_FZ]
-    row[sg.COL_MESH_STIFFNESS] = diag[D_STIFFNESS]
-    row[sg.COL_BACKLASH] = diag[D_BACKLASH]
-    row[sg.COL_CENTRE_DISTANCE] = diag[D_CENTRE]
-    row[sg.COL_CONTACT_STATE] = diag[D_STATE]
-    row[sg.COL_SPEED] = speed_rpm
-    row[sg.COL_MESH_PHASE] = mesh_phase
+        table[i, c0 + sg.COL_BEARING0 + j] = y[Y_BEARING + j]
+    table[i, c0 + sg.COL_MESH_FORCE] = diag[D_FORCE]
+    table[i, c0 + sg.COL_MESH_FORCE + 1] = diag[D_FX]
+    table[i, c0 + sg.COL_MESH_FORCE + 2] = diag[D_FY]
+    table[i, c0 + sg.COL_MESH_FORCE + 3] = diag[D_FZ]
+    table[i, c0 + sg.COL_MESH_STIFFNESS] = diag[D_STIFFNESS]
+    table[i, c0 + sg.COL_BACKLASH] = diag[D_BACKLASH]
+    table[i, c0 + sg.COL_CENTRE_DISTANCE] = diag[D_CENTRE]
+    table[i, c0 + sg.COL_CONTACT_STATE] = diag[D_STATE]
+    table[i, c0 + sg.COL_SPEED] = speed_rpm
+    table[i, c0 + sg.COL_MESH_PHASE] = mesh_phase
 
 
 # The force law compiles in the dead zone (model/mesh.py), the channel writer the layout of signals.py.

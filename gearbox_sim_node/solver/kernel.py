@@ -5,6 +5,13 @@ pinion speed ramping linearly across the call. Each step evaluates the nonlinear
 start), so an output row is the state at the start of its sample interval. Poincare strobe rows are written at
 every instant the mesh phase crosses a multiple of 2 pi, with the modal state interpolated inside the step by
 cubic Hermite interpolation.
+
+The scheme, per step h: every retained mode is propagated exactly under a force that is a polynomial in time.
+The explicit remainder of the force law is the exponential Adams-Bashforth 3 extrapolation of its last three
+values; the springs it cancels (a separated mesh, a bearing inside its clearance) are implicit, as the parabola
+through their values at t_k-1, t_k and t_k+1. A step in which a contact began or ended is corrected for the force
+it left out after the crossing (see the contact events in run_chunk). Measured on the paper's model, the Poincare
+points then converge at third order in h, in impacting regimes too; without the correction, at first order.
 """
 
 from __future__ import annotations
@@ -15,9 +22,9 @@ import numpy as np
 from numba import njit
 
 from ..numerics import drop_stale_cache, hermite_slope_weights, hermite_weights
-from .forces import (D_BACKLASH, D_DELTA, N_DIAG, N_FORCE_ROWS, N_PROJ, P_COS_PHI0, P_K_MEAN, P_SIN_PHI0, Y_A, Y_B,
-                     Y_BEARING, Y_C, Y_DX, Y_DY,
-                     nominal_mesh_deflection, nonlinear_forces, write_channels)
+from .forces import (D_BACKLASH, D_COS_PHI, D_DELTA, D_DELTA_RATE, D_SIN_PHI, D_STATE, D_STIFFNESS, N_DIAG,
+                     N_FORCE_ROWS, N_PROJ, P_C_MESH, P_COS_PHI0, P_K_MEAN, P_SIN_PHI0, Y_A, Y_B, Y_BEARING, Y_C, Y_DX,
+                     Y_DY, nominal_mesh_deflection, nonlinear_forces, write_channels)
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
@@ -61,16 +68,16 @@ def _project(rows, eta, eta_dot, y, yd):
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
-def _modal_force(rows, Q, g_static, g):
-    """g = g_static + R^T Q over the blocked rows (Q is zero on the others), four rows per pass."""
-    nm = g.shape[0]
+def _modal_force(rows, Q, g_static, ring, k):
+    """ring[k] = g_static + R^T Q over the blocked rows (Q is zero on the others), four rows per pass."""
+    nm = g_static.shape[0]
     for i in range(nm):
-        g[i] = g_static[i]
+        ring[k, i] = g_static[i]
     for b in range(N_BLOCKED_ROWS // 4):
         r = 4 * b
         q0, q1, q2, q3 = Q[r], Q[r + 1], Q[r + 2], Q[r + 3]
         for i in range(nm):
-            g[i] += rows[r, i] * q0 + rows[r + 1, i] * q1 + rows[r + 2, i] * q2 + rows[r + 3, i] * q3
+            ring[k, i] += rows[r, i] * q0 + rows[r + 1, i] * q1 + rows[r + 2, i] * q2 + rows[r + 3, i] * q3
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -134,18 +141,95 @@ def _implicit_force(act, n_act, kappa, z, irows, out):
             out[i] += kz * irows[c, i]
 
 
+# Adams-Bashforth weights of the explicit force's polynomial g(s) = g_k + b1 s + b2 s^2 over a step (s = t/h):
+# b1 = B1[n, 0] g_k + B1[n, 1] g_k-1 + B1[n, 2] g_k-2 and b2 likewise, with n = 0, 1, 2 earlier forces at hand
+# (order n + 1).
+AB_B1 = np.array([[0.0, 0.0, 0.0], [1.0, -1.0, 0.0], [1.5, -2.0, 0.5]])
+AB_B2 = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.5, -1.0, 0.5]])
+
+
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
-def _advance(eta, eta_dot, ge, ge_prev, gi, E, G):
-    """One exponential AB2 step of every mode, in place, with the implicit springs' force gi held over the step:
-    force line g(s) = (ge + gi) + (ge - ge_prev - gi) s / h."""
+def _advance(eta, eta_dot, ring, cur, prev, prev2, history, irows, c, a, b, E, G):
+    """One exponential Adams-Bashforth step of every mode, in place, and rho . eta at its end.
+
+    The explicit modal force (ring[cur]; ring[prev], ring[prev2] at the two steps before) is extrapolated from its
+    history (``history`` earlier forces: order history + 1). The implicit springs' force is the parabola through
+    kappa z at t_k-1, t_k and t_k+1; its known part, with one active spring along the modal vector rho =
+    irows[c] (a = kappa z_k, b = kappa z_k-1; zero with none), enters as
+    rho (a (1 - s^2) + b (s^2 - s) / 2), and the caller adds the part of z_k+1."""
+    p0, p1, p2 = AB_B1[history, 0], AB_B1[history, 1], AB_B1[history, 2]
+    r0, r1, r2 = AB_B2[history, 0], AB_B2[history, 1], AB_B2[history, 2]
+    i1 = -0.5 * b
+    i2 = 0.5 * b - a
+    s = 0.0
     for i in range(eta.shape[0]):
         q = eta[i]
         v = eta_dot[i]
-        g0 = ge[i] + gi[i]
-        g1 = ge[i] - ge_prev[i] - gi[i]
-        eta[i] = E[0, i] * q + E[1, i] * v + G[0, i] * g0 + G[1, i] * g1
-        eta_dot[i] = E[2, i] * q + E[3, i] * v + G[2, i] * g0 + G[3, i] * g1
-        ge_prev[i] = ge[i]
+        w = irows[c, i]
+        ge = ring[cur, i]
+        gp = ring[prev, i]
+        gp2 = ring[prev2, i]
+        g0 = ge + a * w
+        g1 = p0 * ge + p1 * gp + p2 * gp2 + i1 * w
+        g2 = r0 * ge + r1 * gp + r2 * gp2 + i2 * w
+        x = E[0, i] * q + E[1, i] * v + G[0, i] * g0 + G[1, i] * g1 + G[4, i] * g2
+        eta[i] = x
+        eta_dot[i] = E[2, i] * q + E[3, i] * v + G[2, i] * g0 + G[3, i] * g1 + G[5, i] * g2
+        s += w * x
+    return s
+
+
+@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+def _advance_explicit(eta, eta_dot, ring, cur, prev, prev2, history, E, G):
+    """_advance with no implicit spring active (the teeth in contact, the bearings outside their clearances)."""
+    p0, p1, p2 = AB_B1[history, 0], AB_B1[history, 1], AB_B1[history, 2]
+    r0, r1, r2 = AB_B2[history, 0], AB_B2[history, 1], AB_B2[history, 2]
+    for i in range(eta.shape[0]):
+        q = eta[i]
+        v = eta_dot[i]
+        ge = ring[cur, i]
+        gp = ring[prev, i]
+        gp2 = ring[prev2, i]
+        g1 = p0 * ge + p1 * gp + p2 * gp2
+        g2 = r0 * ge + r1 * gp + r2 * gp2
+        eta[i] = E[0, i] * q + E[1, i] * v + G[0, i] * ge + G[1, i] * g1 + G[4, i] * g2
+        eta_dot[i] = E[2, i] * q + E[3, i] * v + G[2, i] * ge + G[3, i] * g1 + G[5, i] * g2
+
+
+@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+def _add_implicit(eta, eta_dot, gi, gim, G):
+    """The known part of several implicit springs' force (modal vectors gi = sum kappa z_k rho and gim = sum
+    kappa z_k-1 rho): the response to gi (1 - s^2) + gim (s^2 - s) / 2."""
+    for i in range(eta.shape[0]):
+        g2 = 0.5 * gim[i] - gi[i]
+        eta[i] += G[0, i] * gi[i] - 0.5 * G[1, i] * gim[i] + G[4, i] * g2
+        eta_dot[i] += G[2, i] * gi[i] - 0.5 * G[3, i] * gim[i] + G[5, i] * g2
+
+
+@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+def _event_correction(table, theta, step, jump, slope, rows, r0, r1, c0, c1, c2, eta, eta_dot, ring, prev):
+    """A contact event inside the last step, at its fraction ``theta``: the generalised force that the step
+    left out, dQ(t') = -(jump + slope t') d on the direction d = c0 row r0 + c1 row r0+1 + c2 row r1 (t': time
+    since the event), acted over the last (1 - theta) h. Its response at the step's end is added to the state,
+    and the force history (ring[prev], the last step's explicit modal force) is moved onto the new law by
+    dQ(-theta h). table[j] = (G0x, G1x, G0v, G1v)(j h / J): propagator columns of a force g0 + g1 s over that
+    length, interpolated linearly in between."""
+    n = table.shape[0] - 1
+    tau = (1.0 - theta) * step
+    x = (1.0 - theta) * n
+    j = min(int(x), n - 1)
+    w = x - j
+    ramp = slope * tau
+    back = jump - slope * theta * step
+    for i in range(eta.shape[0]):
+        dg = -(c0 * rows[r0, i] + c1 * rows[r0 + 1, i] + c2 * rows[r1, i])
+        g0x = (1.0 - w) * table[j, 0, i] + w * table[j + 1, 0, i]
+        g1x = (1.0 - w) * table[j, 1, i] + w * table[j + 1, 1, i]
+        g0v = (1.0 - w) * table[j, 2, i] + w * table[j + 1, 2, i]
+        g1v = (1.0 - w) * table[j, 3, i] + w * table[j + 1, 3, i]
+        eta[i] += (g0x * jump + g1x * ramp) * dg
+        eta_dot[i] += (g0v * jump + g1v * ramp) * dg
+        ring[prev, i] += back * dg
 
 
 # The step loop is one function: its helpers are inlined (numba IR) so that nothing is passed through a call per
@@ -157,74 +241,158 @@ STEP_FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=STEP_FASTMATH)  # nogil: the node records meanwhile
 def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_end_rpm,
-              rows, trows, irows, W, implicit, eta, eta_dot, ge_prev, y_prev, kappa_prev, clock, E, G, g_static,
+              rows, trows, irows, W, implicit, events, eta, eta_dot, ge_prev, ge_prev2, y_prev, kappa_prev,
+              contact_prev, clock, E, G, event_table, g_static,
               mp, table, bk, bc, bcl, bound,
               out, strobe_out):
     """Advance the modal state in place.
 
     rows: R = P Phi (N_PROJ x modes); trows: torsion rows (2 x modes); irows: modal vectors rho (13 x modes)
-    of the implicit coordinates; W[i, j] = sum_m rho_i,m G1_m rho_j,m; implicit: 1 treats the springs that the
-    force law cancels (a separated mesh, a bearing inside its clearance) implicitly, 0 keeps every remainder
-    explicit (plain exponential Adams-Bashforth 2). E, G: (4 x modes) step propagators, rows (00, 01, 10, 11).
+    of the implicit coordinates; W[i, j] = sum_m rho_i,m Gz_m rho_j,m (Gz: the propagator column of z_k+1 in the
+    implicit springs' parabola, G row 6); implicit: 1 treats the springs that the force law cancels (a separated
+    mesh, a bearing inside its clearance) implicitly, 0 keeps every remainder explicit (plain exponential
+    Adams-Bashforth 3); events: 1 corrects the steps in which a contact began or ended (below), 0 leaves them
+    first order. E: (4 x modes) step propagators, rows (00, 01, 10, 11); G: (8 x modes) the responses of eta and
+    eta' to the force polynomial's coefficients (see ModalBasis.propagators), then those to z_k+1 (rows 6, 7).
     The mode axis may carry zero padding (zero rows, propagators and state), which stays zero.
-    State kept between calls: eta, eta_dot, ge_prev (explicit modal force of the last step), y_prev, kappa_prev.
-    clock: float64[4] = [time (s), mesh phase in [0, 2 pi) (rad), has_previous_force (0/1), strobe count].
+    State kept between calls: eta, eta_dot, ge_prev and ge_prev2 (explicit modal forces of the last two steps),
+    y_prev, kappa_prev, contact_prev = [contact state, delta, delta', b/2] of the mesh at the last step.
+    event_table: (J + 1, 4, modes) propagator columns (G0x, G1x, G0v, G1v) over j h / J, j = 0..J, for the
+    contact events.
+    clock: float64[4] = [time (s), mesh phase in [0, 2 pi) (rad), consistent force history (0-2 steps), strobe
+    count].
     out: (n_samples, N_CHANNELS); strobe_out: (capacity, 1 + N_CHANNELS) rows of [time, channels...].
     The state is checked (finite, within ``bound``) at every output sample and at the end of the call.
     Returns (status, projection row or -1, time of failure)."""
     nm = eta.shape[0]
     n_imp = irows.shape[0]
+    # Scratch: allocated here, so that LLVM knows that nothing else aliases it (measured side by side, once each:
+    # slices of one workspace passed in instead, 1.1x the time per step; the index array passed in, 1.3x). The
+    # state written at every step is kept in such local copies too and handed back at the end.
     y = np.empty(N_PROJ)
     yd = np.empty(N_PROJ)
     Q = np.zeros(N_PROJ)
     diag = np.empty(N_DIAG)
     tors = np.empty(2)
-    ge = np.empty(nm)
     gi = np.zeros(nm)
-    gi_live = False
+    gim = np.zeros(nm)
+    ring = np.empty((3, nm))  # explicit modal forces of the last three steps (rows rotate: cur, prev, prev2)
     corr = np.empty(nm)
     eta0 = np.empty(nm)
     eta_dot0 = np.empty(nm)
     ei = np.empty(nm)
     edi = np.empty(nm)
+    zm = np.empty(n_imp)
     z = np.empty(n_imp)
     zend = np.empty(n_imp)
     kappa = np.zeros(n_imp)
+    rhs = np.empty(n_imp)
+    A = np.empty((n_imp, n_imp))
     act = np.empty(n_imp, dtype=np.int64)
+    yp = np.empty(N_PROJ)  # local copies of y_prev and contact_prev
+    cp = np.empty(4)
+    eta_state = eta  # the modal state is advanced in local copies too
+    eta_dot_state = eta_dot
+    eta = np.empty(nm)
+    eta_dot = np.empty(nm)
+    for i in range(nm):
+        eta[i] = eta_state[i]
+        eta_dot[i] = eta_dot_state[i]
+    for r in range(N_PROJ):
+        yp[r] = y_prev[r]
+    for r in range(4):
+        cp[r] = contact_prev[r]
+    for i in range(nm):
+        ring[1, i] = ge_prev2[i]
+        ring[2, i] = ge_prev[i]
     bearings_implicit = False
+    prev_inside = 0
+    for j in range(12):
+        prev_inside += abs(y_prev[Y_BEARING + j]) < bcl[j]
     for c in range(n_imp):
         kappa[c] = kappa_prev[c]
         bearings_implicit |= c > 0 and kappa_prev[c] != 0.0
-    A = np.empty((n_imp, n_imp))
-    rhs = np.empty(n_imp)
     cphi0 = mp[P_COS_PHI0]
     sphi0 = mp[P_SIN_PHI0]
     n_steps = n_samples * substeps
     t_start = clock[0]
     t = t_start
     phase = clock[1]
-    has_prev = clock[2] > 0.5
+    history = int(clock[2])  # explicit modal forces of earlier steps that are consistent with the current law
+    has_prev = history > 0
     n_strobe = 0
     capacity = strobe_out.shape[0]
     sample = 0
     until_sample = 0  # steps left before the next output sample
+    cur, prev, prev2 = 0, 2, 1  # rows of ring: this step's force, the last one's, the one before
     for k in range(n_steps):
         t = t_start + k * step
         speed = speed_start_rpm + (speed_end_rpm - speed_start_rpm) * (k + 0.5) / n_steps
         omega_m = TWO_PI * pinion_teeth * speed / 60.0
-        _project(rows, eta, eta_dot, y, yd)
         at_sample = until_sample == 0
-        if at_sample:
-            bad, status = _check(y, yd, bound)
-            if bad >= 0:
-                clock[0] = t
-                clock[1] = phase
-                clock[3] = n_strobe
-                return status, bad, t
-        nonlinear_forces(y, yd, phase, omega_m, mp, table, bk, bc, bcl, Q, diag)
+        checked = False
+        event = False
+        while True:  # twice where a contact event corrected the state
+            _project(rows, eta, eta_dot, y, yd)
+            if at_sample and not checked:
+                bad, status = _check(y, yd, bound)
+                if bad >= 0:
+                    clock[0] = t
+                    clock[1] = phase
+                    clock[3] = n_strobe
+                    return status, bad, t
+                checked = True
+            nonlinear_forces(y, yd, phase, omega_m, mp, table, bk, bc, bcl, Q, diag)
+            n_inside = 0
+            for j in range(12):
+                n_inside += abs(y[Y_BEARING + j]) < bcl[j]
+            if event or not (has_prev and events):
+                break
+            # Contact events: a contact that began or ended inside the last step. That step ran with the law of
+            # its start over the whole step. The contact's elastic force is continuous at the event and its
+            # damping force jumps there; the force that the step left out (or put in wrongly) is taken as that
+            # jump plus the elastic force's slope, from the crossing fraction theta (where the gap, interpolated
+            # along the step, is zero) to the step's end. Its response is added to the state and the last step's
+            # force is moved onto the new law, so that this step extrapolates the right history (at second order:
+            # the history before it is not moved). Left alone, each event costs O(h) and the Poincare points
+            # converge at first order in h. A jump across the whole backlash within one step is left alone.
+            # (Written out here rather than as a helper: an inlined call with array arguments costs atomic
+            # reference-count updates on each of them.)
+            # (With no backlash the separated state is the single point delta = 0, and no event.)
+            if diag[D_STATE] != cp[0] and diag[D_STATE] * cp[0] == 0.0 and cp[3] > 0.0:
+                s_new = diag[D_STATE]
+                s_old = cp[0]
+                side = s_new + s_old  # the flank: +1 drive side, -1 back side
+                g_old = side * cp[1] - cp[3]
+                g_new = side * diag[D_DELTA] - 0.5 * diag[D_BACKLASH]
+                theta = min(max(g_old / (g_old - g_new), 0.0), 1.0)
+                rate = cp[2] + theta * (diag[D_DELTA_RATE] - cp[2])
+                came = abs(s_new) - abs(s_old)  # +1: contact began, -1: it ended
+                _event_correction(event_table, theta, step, came * mp[P_C_MESH] * rate,
+                                  came * diag[D_STIFFNESS] * rate, rows, Y_A, Y_C, diag[D_COS_PHI], diag[D_SIN_PHI],
+                                  1.0, eta, eta_dot, ring, prev)
+                event = True
+            if n_inside > 0 or prev_inside > 0:
+                for j in range(12):
+                    r = Y_BEARING + j
+                    g_old = abs(yp[r]) - bcl[j]
+                    g_new = abs(y[r]) - bcl[j]
+                    if (g_old < 0.0) != (g_new < 0.0):
+                        theta = min(max(g_old / (g_old - g_new), 0.0), 1.0)
+                        came = 1.0 if g_new >= 0.0 else -1.0
+                        _event_correction(event_table, theta, step, came * bc[j] * yd[r], came * bk[j] * yd[r],
+                                          rows, r, r, 1.0, 0.0, 0.0, eta, eta_dot, ring, prev)
+                        event = True
+            if not event:
+                break
+        prev_inside = n_inside
+        cp[0] = diag[D_STATE]
+        cp[1] = diag[D_DELTA]
+        cp[2] = diag[D_DELTA_RATE]
+        cp[3] = 0.5 * diag[D_BACKLASH]
         if at_sample:
             _torsion(trows, eta, tors)
-            write_channels(y, tors, diag, speed, phase, out[sample])
+            write_channels(y, tors, diag, speed, phase, out, sample, 0)
             sample += 1
             until_sample = substeps
         until_sample -= 1
@@ -232,8 +400,10 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
         # pass over the implicit coordinates sets kappa, the active list and Q; where a spring moved between the
         # explicit and implicit parts (rare: kappa changed), the explicit history is made consistent with it.
         n_act = 0
+        changed = False
         if implicit:
             z[0] = nominal_mesh_deflection(y, cphi0, sphi0)
+            zm[0] = nominal_mesh_deflection(yp, cphi0, sphi0) if has_prev else z[0]
             k0 = mp[P_K_MEAN] if abs(diag[D_DELTA]) < 0.5 * diag[D_BACKLASH] else 0.0  # strictly inside
             kappa[0] = k0
             changed = k0 != kappa_prev[0]
@@ -246,13 +416,11 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                 Q[Y_C] -= kz
             # The bearings' pass is skipped while every bearing is outside its clearance and was so at the last
             # step (the usual loaded state): their kappa stays zero.
-            n_inside = 0
-            for j in range(12):
-                n_inside += abs(y[Y_BEARING + j]) < bcl[j]
             if n_inside > 0 or bearings_implicit:
                 for j in range(12):
                     x = y[Y_BEARING + j]
                     z[1 + j] = x
+                    zm[1 + j] = yp[Y_BEARING + j] if has_prev else x
                     if abs(x) < bcl[j]:
                         kappa[1 + j] = bk[j]
                         act[n_act] = 1 + j
@@ -263,38 +431,40 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                     changed |= kappa[1 + j] != kappa_prev[1 + j]
             bearings_implicit = n_inside > 0
             if changed:
+                history = min(history, 1)  # only the last step's force is moved onto the new split
                 for c in range(n_imp):
                     dk = kappa[c] - kappa_prev[c]
                     if dk != 0.0 and has_prev:
-                        zpc = nominal_mesh_deflection(y_prev, cphi0, sphi0) if c == 0 else y_prev[Y_BEARING + c - 1]
+                        zpc = nominal_mesh_deflection(yp, cphi0, sphi0) if c == 0 else yp[Y_BEARING + c - 1]
                         dkz = dk * zpc
                         for i in range(nm):
-                            ge_prev[i] -= dkz * irows[c, i]
+                            ring[prev, i] -= dkz * irows[c, i]
                     kappa_prev[c] = kappa[c]
-        _modal_force(rows, Q, g_static, ge)
-        if n_act > 0 or gi_live:  # gi stays zero while no spring is active
-            _implicit_force(act, n_act, kappa, z, irows, gi)
-        gi_live = n_act > 0
-        if not has_prev:
-            for i in range(nm):  # no history yet: the first step holds its force constant
-                ge_prev[i] = ge[i]
+        _modal_force(rows, Q, g_static, ring, cur)
+        if event:
+            history = min(history, 1)  # the force history was moved onto the new law for one step back
         new_phase = phase + omega_m * step
         strobe_here = new_phase >= TWO_PI
         if strobe_here:  # the strobe interpolates between the step's start and end states: keep the start
             for i in range(nm):
                 eta0[i] = eta[i]
                 eta_dot0[i] = eta_dot[i]
-        _advance(eta, eta_dot, ge, ge_prev, gi, E, G)
+        c = act[0] if n_act == 1 else 0
+        if n_act == 1:
+            s = _advance(eta, eta_dot, ring, cur, prev, prev2, history, irows, c, kappa[c] * z[c], kappa[c] * zm[c],
+                         E, G)
+        else:
+            _advance_explicit(eta, eta_dot, ring, cur, prev, prev2, history, E, G)
+        if n_act > 1:
+            _implicit_force(act, n_act, kappa, z, irows, gi)
+            _implicit_force(act, n_act, kappa, zm, irows, gim)
+            _add_implicit(eta, eta_dot, gi, gim, G)
         if n_act == 1:
             # One active spring (the usual case: a separated mesh): the system below is a scalar.
-            c = act[0]
-            s = 0.0
-            for i in range(nm):
-                s += irows[c, i] * eta[i]
             kz = kappa[c] * s / (1.0 - W[c, c] * kappa[c])
             for i in range(nm):
-                eta[i] += G[1, i] * kz * irows[c, i]
-                eta_dot[i] += G[3, i] * kz * irows[c, i]
+                eta[i] += G[6, i] * kz * irows[c, i]
+                eta_dot[i] += G[7, i] * kz * irows[c, i]
         elif n_act > 1:
             # (I - W kappa) z_{k+1} = rho^T a  on the active implicit coordinates.
             for a in range(n_act):
@@ -311,11 +481,13 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                 zend[act[a]] = rhs[a]
             _implicit_force(act, n_act, kappa, zend, irows, corr)
             for i in range(nm):
-                eta[i] += G[1, i] * corr[i]
-                eta_dot[i] += G[3, i] * corr[i]
+                eta[i] += G[6, i] * corr[i]
+                eta_dot[i] += G[7, i] * corr[i]
         for r in range(N_PROJ):
-            y_prev[r] = y[r]
+            yp[r] = y[r]
         has_prev = True
+        history = min(history + 1, 2)
+        cur, prev, prev2 = prev2, cur, prev
         if strobe_here:
             # Poincare strobe inside the step: cubic Hermite on (eta, eta') in the step fraction theta.
             theta = (TWO_PI - phase) / (new_phase - phase)
@@ -329,7 +501,7 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
             if n_strobe < capacity:
                 strobe_out[n_strobe, 0] = t + theta * step
                 _torsion(trows, ei, tors)
-                write_channels(y, tors, diag, speed, 0.0, strobe_out[n_strobe, 1:])
+                write_channels(y, tors, diag, speed, 0.0, strobe_out, n_strobe, 1)
                 n_strobe += 1
             else:
                 clock[3] = n_strobe
@@ -338,7 +510,17 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
         phase = new_phase
     t = t_start + n_steps * step
     clock[1] = phase
-    clock[2] = 1.0
+    clock[2] = history
+    for i in range(nm):
+        eta_state[i] = eta[i]
+        eta_dot_state[i] = eta_dot[i]
+    for r in range(N_PROJ):
+        y_prev[r] = yp[r]
+    for r in range(4):
+        contact_prev[r] = cp[r]
+    for i in range(nm):  # hand the force history back in its fixed places
+        ge_prev[i] = ring[prev, i]
+        ge_prev2[i] = ring[prev2, i]
     clock[3] = n_strobe
     # The state handed to the next call must be sane too (a strobe row of the last step came from it).
     _project(rows, eta, eta_dot, y, yd)

@@ -63,21 +63,23 @@ class ModalBasis:
         return cls(f, zeta, shapes, shapes.T @ model.P0, cutoff_hz, dropped)
 
     def propagators(self, step: float) -> tuple[np.ndarray, np.ndarray]:
-        """(E, G), each (nm, 4): [eta, eta'](h) = E [eta, eta'](0) + G [g0, g1] with g(s) = g0 + g1 s/h (step
-        h in s), rows packed as (E00, E01, E10, E11)."""
+        """(E, G), (nm, 4) and (nm, 6): [eta, eta'](h) = E [eta, eta'](0) + G [g0, g1, g2] for a modal force
+        g(s) = g0 + g1 s + g2 s^2, s = t/h (step h in s); E packed as (E00, E01, E10, E11), G as (eta from g0,
+        eta from g1, eta' from g0, eta' from g1, eta from g2, eta' from g2)."""
         nm = self.n_modes
         E = np.empty((nm, 4))
-        G = np.empty((nm, 4))
+        G = np.empty((nm, 6))
         for i in range(nm):
             w = 2 * math.pi * self.frequencies_hz[i]
             z = self.damping_ratios[i]
-            a = np.array([[0.0, 1.0, 0.0, 0.0],
-                          [-w * w, -2 * z * w, 1.0, 0.0],
-                          [0.0, 0.0, 0.0, 1.0 / step],
-                          [0.0, 0.0, 0.0, 0.0]])
+            # Augmented with the force polynomial's derivatives in s: f, df/ds, d2f/ds2 (the last constant).
+            a = np.zeros((5, 5))
+            a[0, 1] = 1.0
+            a[1, 0], a[1, 1], a[1, 2] = -w * w, -2 * z * w, 1.0
+            a[2, 3] = a[3, 4] = 1.0 / step
             x = scipy.linalg.expm(a * step)
             E[i] = x[0, 0], x[0, 1], x[1, 0], x[1, 1]
-            G[i] = x[0, 2], x[0, 3], x[1, 2], x[1, 3]
+            G[i] = x[0, 2], x[0, 3], x[1, 2], x[1, 3], 2 * x[0, 4], 2 * x[1, 4]
         return E, G
 
     def project(self, model, q: np.ndarray) -> np.ndarray:

@@ -61,9 +61,9 @@ class ReferenceIntegrator:
         y = self.P @ q
         phase = (omega_m * t) % (2 * math.pi)
         self.law.generalised(y, self.P @ v, phase, omega_m)
-        row = np.empty(sg.N_CHANNELS)
-        write_channels(y, self.law.T @ q, self.law.diag, speed_rpm, phase, row)
-        return row
+        row = np.empty((1, sg.N_CHANNELS))
+        write_channels(y, self.law.T @ q, self.law.diag, speed_rpm, phase, row, 0, 0)
+        return row[0]
 
     def run(self, speed_rpm: float, n_periods: int, initial_state: np.ndarray | None = None, rtol: float = 1e-6,
             atol: float = 1e-12, method: str = "BDF") -> ReferenceResult:
