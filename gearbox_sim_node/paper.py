@@ -175,10 +175,18 @@ def _point_checks(points: list[Study], expected: dict[float, str]) -> list[tuple
     return out
 
 
+# The studies run at a finer step than the node's default (12.5 us): there a few sweep steps in impacting
+# regimes read as period-n or quasi-periodic from the strobes' residual scatter (0.2-0.7 % of the orbit, near the
+# classifier's 1 % tolerance), while at 3.1 us every study's classification is converged (checked at 1.6 us).
+PAPER_SUBSTEPS = 16
+
+
 def reproduce(out: str | Path = "docs/paper", recordings: str | Path = "out/paper_recordings", quick: bool = False,
               workers: int | None = None, log=print, config_path=None, overrides=()) -> Path:
     """Run every study; write the figures to ``out`` and the report beside it. ``config_path``/``overrides``
-    change the base model (default: the paper's, msg_configs/paper.yaml); each study sets its case."""
+    change the base model (default: the paper's, msg_configs/paper.yaml, at ``PAPER_SUBSTEPS`` steps per output
+    sample); each study sets its case."""
+    overrides = [f"solver.substeps={PAPER_SUBSTEPS}", *overrides]
     out, recordings = Path(out), Path(recordings)
     out.mkdir(parents=True, exist_ok=True)
     recordings.mkdir(parents=True, exist_ok=True)
@@ -256,6 +264,10 @@ def reproduce(out: str | Path = "docs/paper", recordings: str | Path = "out/pape
     return report
 
 
+def _step_us(cfg) -> float:
+    return 1e6 / (cfg["solver"]["sample_rate_hz"] * cfg["solver"]["substeps"])
+
+
 def _write_report(path: Path, figdir: Path, claims, sweeps, points, quick, settle, record, wall, onsets) -> None:
     rel = lambda p: Path(p).resolve().relative_to(path.parent.resolve()).as_posix()  # noqa: E731
     lines = ["# The seed paper's studies, reproduced", "",
@@ -264,7 +276,8 @@ def _write_report(path: Path, figdir: Path, claims, sweeps, points, quick, settl
              f"the motion is classified from the Poincaré points of (DTE, DTE rate) with "
              "`gearbox_sim_node.analysis.classify` (period-n by recurrence within "
              f"{SWEEP_REL_TOL:g} of the orbit's peak-to-peak size; otherwise the 0-1 test for chaos with the "
-             f"largest Lyapunov exponent as second opinion). Run time {wall:.0f} s.", "",
+             f"largest Lyapunov exponent as second opinion). Step {_step_us(onsets['config']):.3g} us. "
+             f"Run time {wall:.0f} s.", "",
              "Verdicts are computed from our classification against the paper's statements in §3.2 and §4.", ""]
     for title, studies_, checks in claims:
         lines += [f"## {title}", "", f"**Claims: {_verdict(checks)}**", "", "| paper says | we find | verdict |",

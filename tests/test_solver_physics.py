@@ -62,9 +62,10 @@ def test_linear_limit_matches_harmonic_steady_state(linear_model, speed_rpm):
         fitted, mean, residual = _fitted_dte(sim, w)
         step_errors.append(abs(fitted - exact_modal))
     exact_full, _ = _harmonic_dte(model, speed_rpm)
-    # Same retained modes: only the time discretisation differs, second order in the step.
-    assert step_errors[1] < 5e-4 * te
-    assert step_errors[0] / step_errors[1] > 10.0
+    # Same retained modes: only the time discretisation differs, third order in the step (measured ratio 64.0
+    # for the fourfold refinement; second order would give 16).
+    assert step_errors[1] < 3e-5 * te
+    assert step_errors[0] / step_errors[1] > 40.0
     # Full matrices: the modal truncation at 20 kHz costs under 1.5 % of the DTE amplitude.
     assert abs(fitted - exact_full) < 0.015 * abs(exact_full)
     # A pure harmonic about the static deflection F / k.
@@ -123,7 +124,7 @@ def test_linear_undamped_energy_is_conserved_to_round_off():
 @pytest.mark.parametrize("case", ["tooth_only", "uncoupled"])
 def test_undamped_impacting_energy_is_conserved(case):
     """With backlash and clearances active (violent impacts: ~0.5 m/s at the mesh), no damping and no forcing,
-    the energy error is a few per cent at a 5 us step and shrinks under step refinement."""
+    the energy error is at most a few per cent at a 5 us step and shrinks fast under step refinement."""
     model = GearboxModel(load_config(overrides=[f"model.case={case}"] + UNDAMPED
                                      + ["mesh.te_amplitude=0", "load.input_torque=0", "mesh.stiffness_amplitude=0"]))
     clearance = np.zeros(12) if case == "tooth_only" else np.tile(model.bearing.translational_clearance, 4)
@@ -138,11 +139,12 @@ def test_undamped_impacting_energy_is_conserved(case):
             worst = max(worst, abs(_energy(sim, model, clearance) / e0 - 1.0))
         assert separated > 100  # the backlash is really crossed
         drifts.append(worst)
-    # Measured: tooth_only 0.6 % / 0.06 %, uncoupled 4.9 % / 0.16 % (impacts at the bearings too). The error
-    # is made at the contact transitions inside a step; it falls at least fourfold per fourfold refinement.
-    assert drifts[0] < 6e-2, drifts
-    assert drifts[1] < 5e-3, drifts
-    assert drifts[1] < drifts[0] / 4, drifts
+    # Measured: tooth_only 0.078 % / 0.0021 %, uncoupled 2.2 % / 0.044 % (impacts at the bearings too). The
+    # error is made at the contact transitions inside a step; with the events corrected it falls 37-50 fold per
+    # fourfold refinement (before the correction: 4-30 fold, from 0.6 % and 4.9 %).
+    assert drifts[0] < 3e-2, drifts
+    assert drifts[1] < 1e-3, drifts
+    assert drifts[1] < drifts[0] / 16, drifts
 
 
 @pytest.mark.parametrize("case", ["tooth_only", "uncoupled", "coupled"])

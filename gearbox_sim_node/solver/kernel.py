@@ -241,8 +241,8 @@ STEP_FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=STEP_FASTMATH)  # nogil: the node records meanwhile
 def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_end_rpm,
-              rows, trows, irows, W, implicit, events, eta, eta_dot, ge_prev, ge_prev2, y_prev, kappa_prev,
-              contact_prev, clock, E, G, event_table, g_static,
+              rows, trows, irows, W, implicit, events, eta, eta_dot, ge_prev, ge_prev2, y_prev, kappa_prev, clock,
+              E, G, event_table, g_static,
               mp, table, bk, bc, bcl, bound,
               out, strobe_out):
     """Advance the modal state in place.
@@ -256,7 +256,7 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     eta' to the force polynomial's coefficients (see ModalBasis.propagators), then those to z_k+1 (rows 6, 7).
     The mode axis may carry zero padding (zero rows, propagators and state), which stays zero.
     State kept between calls: eta, eta_dot, ge_prev and ge_prev2 (explicit modal forces of the last two steps),
-    y_prev, kappa_prev, contact_prev = [contact state, delta, delta', b/2] of the mesh at the last step.
+    y_prev (the projections at the last step's start), kappa_prev.
     event_table: (J + 1, 4, modes) propagator columns (G0x, G1x, G0v, G1v) over j h / J, j = 0..J, for the
     contact events.
     clock: float64[4] = [time (s), mesh phase in [0, 2 pi) (rad), consistent force history (0-2 steps), strobe
@@ -273,6 +273,10 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     yd = np.empty(N_PROJ)
     Q = np.zeros(N_PROJ)
     diag = np.empty(N_DIAG)
+    ys = np.empty(N_PROJ)  # the strobe's
+    yds = np.empty(N_PROJ)
+    Qs = np.empty(N_PROJ)
+    diags = np.empty(N_DIAG)
     tors = np.empty(2)
     gi = np.zeros(nm)
     gim = np.zeros(nm)
@@ -289,8 +293,8 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     rhs = np.empty(n_imp)
     A = np.empty((n_imp, n_imp))
     act = np.empty(n_imp, dtype=np.int64)
-    yp = np.empty(N_PROJ)  # local copies of y_prev and contact_prev
-    cp = np.empty(4)
+    yp = np.empty(N_PROJ)  # local copy of y_prev
+    cp = np.empty(4)  # [contact state, delta, delta', b/2] of the mesh at the step's start
     eta_state = eta  # the modal state is advanced in local copies too
     eta_dot_state = eta_dot
     eta = np.empty(nm)
@@ -300,15 +304,11 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
         eta_dot[i] = eta_dot_state[i]
     for r in range(N_PROJ):
         yp[r] = y_prev[r]
-    for r in range(4):
-        cp[r] = contact_prev[r]
     for i in range(nm):
         ring[1, i] = ge_prev2[i]
         ring[2, i] = ge_prev[i]
     bearings_implicit = False
     prev_inside = 0
-    for j in range(12):
-        prev_inside += abs(y_prev[Y_BEARING + j]) < bcl[j]
     for c in range(n_imp):
         kappa[c] = kappa_prev[c]
         bearings_implicit |= c > 0 and kappa_prev[c] != 0.0
@@ -325,77 +325,39 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     sample = 0
     until_sample = 0  # steps left before the next output sample
     cur, prev, prev2 = 0, 2, 1  # rows of ring: this step's force, the last one's, the one before
+    # The projections and the force law at the first step's start; each step then evaluates them at its end,
+    # where they serve its contact events, its strobe and the next step.
+    omega_m = TWO_PI * pinion_teeth * (speed_start_rpm + (speed_end_rpm - speed_start_rpm) * 0.5 / n_steps) / 60.0
+    _project(rows, eta, eta_dot, y, yd)
+    nonlinear_forces(y, yd, phase, omega_m, mp, table, bk, bc, bcl, Q, diag)
+    omega_law = omega_m
+    n_inside = 0
+    for j in range(12):
+        n_inside += abs(y[Y_BEARING + j]) < bcl[j]
     for k in range(n_steps):
         t = t_start + k * step
         speed = speed_start_rpm + (speed_end_rpm - speed_start_rpm) * (k + 0.5) / n_steps
         omega_m = TWO_PI * pinion_teeth * speed / 60.0
-        at_sample = until_sample == 0
-        checked = False
-        event = False
-        while True:  # twice where a contact event corrected the state
-            _project(rows, eta, eta_dot, y, yd)
-            if at_sample and not checked:
-                bad, status = _check(y, yd, bound)
-                if bad >= 0:
-                    clock[0] = t
-                    clock[1] = phase
-                    clock[3] = n_strobe
-                    return status, bad, t
-                checked = True
+        if omega_m != omega_law:  # a speed ramp: the law's transmission-error rate moved
             nonlinear_forces(y, yd, phase, omega_m, mp, table, bk, bc, bcl, Q, diag)
-            n_inside = 0
-            for j in range(12):
-                n_inside += abs(y[Y_BEARING + j]) < bcl[j]
-            if event or not (has_prev and events):
-                break
-            # Contact events: a contact that began or ended inside the last step. That step ran with the law of
-            # its start over the whole step. The contact's elastic force is continuous at the event and its
-            # damping force jumps there; the force that the step left out (or put in wrongly) is taken as that
-            # jump plus the elastic force's slope, from the crossing fraction theta (where the gap, interpolated
-            # along the step, is zero) to the step's end. Its response is added to the state and the last step's
-            # force is moved onto the new law, so that this step extrapolates the right history (at second order:
-            # the history before it is not moved). Left alone, each event costs O(h) and the Poincare points
-            # converge at first order in h. A jump across the whole backlash within one step is left alone.
-            # (Written out here rather than as a helper: an inlined call with array arguments costs atomic
-            # reference-count updates on each of them.)
-            # (With no backlash the separated state is the single point delta = 0, and no event.)
-            if diag[D_STATE] != cp[0] and diag[D_STATE] * cp[0] == 0.0 and cp[3] > 0.0:
-                s_new = diag[D_STATE]
-                s_old = cp[0]
-                side = s_new + s_old  # the flank: +1 drive side, -1 back side
-                g_old = side * cp[1] - cp[3]
-                g_new = side * diag[D_DELTA] - 0.5 * diag[D_BACKLASH]
-                theta = min(max(g_old / (g_old - g_new), 0.0), 1.0)
-                rate = cp[2] + theta * (diag[D_DELTA_RATE] - cp[2])
-                came = abs(s_new) - abs(s_old)  # +1: contact began, -1: it ended
-                _event_correction(event_table, theta, step, came * mp[P_C_MESH] * rate,
-                                  came * diag[D_STIFFNESS] * rate, rows, Y_A, Y_C, diag[D_COS_PHI], diag[D_SIN_PHI],
-                                  1.0, eta, eta_dot, ring, prev)
-                event = True
-            if n_inside > 0 or prev_inside > 0:
-                for j in range(12):
-                    r = Y_BEARING + j
-                    g_old = abs(yp[r]) - bcl[j]
-                    g_new = abs(y[r]) - bcl[j]
-                    if (g_old < 0.0) != (g_new < 0.0):
-                        theta = min(max(g_old / (g_old - g_new), 0.0), 1.0)
-                        came = 1.0 if g_new >= 0.0 else -1.0
-                        _event_correction(event_table, theta, step, came * bc[j] * yd[r], came * bk[j] * yd[r],
-                                          rows, r, r, 1.0, 0.0, 0.0, eta, eta_dot, ring, prev)
-                        event = True
-            if not event:
-                break
-        prev_inside = n_inside
-        cp[0] = diag[D_STATE]
-        cp[1] = diag[D_DELTA]
-        cp[2] = diag[D_DELTA_RATE]
-        cp[3] = 0.5 * diag[D_BACKLASH]
-        if at_sample:
+            omega_law = omega_m
+        if until_sample == 0:
+            bad, status = _check(y, yd, bound)
+            if bad >= 0:
+                clock[0] = t
+                clock[1] = phase
+                clock[3] = n_strobe
+                return status, bad, t
             _torsion(trows, eta, tors)
             write_channels(y, tors, diag, speed, phase, out, sample, 0)
             sample += 1
             until_sample = substeps
         until_sample -= 1
+        # The mesh's contact at the step's start, for its contact events.
+        cp[0] = diag[D_STATE]
+        cp[1] = diag[D_DELTA]
+        cp[2] = diag[D_DELTA_RATE]
+        cp[3] = 0.5 * diag[D_BACKLASH]
         # Split the remainder: the springs it cancels (kappa z rho) go implicit, the rest stays explicit. One
         # pass over the implicit coordinates sets kappa, the active list and Q; where a spring moved between the
         # explicit and implicit parts (rare: kappa changed), the explicit history is made consistent with it.
@@ -441,8 +403,6 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                             ring[prev, i] -= dkz * irows[c, i]
                     kappa_prev[c] = kappa[c]
         _modal_force(rows, Q, g_static, ring, cur)
-        if event:
-            history = min(history, 1)  # the force history was moved onto the new law for one step back
         new_phase = phase + omega_m * step
         strobe_here = new_phase >= TWO_PI
         if strobe_here:  # the strobe interpolates between the step's start and end states: keep the start
@@ -483,10 +443,61 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
             for i in range(nm):
                 eta[i] += G[6, i] * corr[i]
                 eta_dot[i] += G[7, i] * corr[i]
+        # The step's end: projections and force law (at this step's speed) for its contact events.
         for r in range(N_PROJ):
             yp[r] = y[r]
+        prev_inside = n_inside
+        phase_end = new_phase - TWO_PI if strobe_here else new_phase
+        event = False
+        while True:  # twice where a contact event corrected the state
+            _project(rows, eta, eta_dot, y, yd)
+            nonlinear_forces(y, yd, phase_end, omega_m, mp, table, bk, bc, bcl, Q, diag)
+            n_inside = 0
+            for j in range(12):
+                n_inside += abs(y[Y_BEARING + j]) < bcl[j]
+            if event or not events:
+                break
+            # Contact events: a contact that began or ended inside this step. The step ran with the law of its
+            # start throughout. The contact's elastic force is continuous at the event and its damping force
+            # jumps there; the force that the step left out (or put in wrongly) is taken as that jump plus the
+            # elastic force's slope, from the crossing fraction theta (where the gap, interpolated along the
+            # step, is zero) to the step's end. Its response is added to the state and this step's force is
+            # moved onto the new law, so that the next step extrapolates the right history (at second order: the
+            # history before it is not moved). Left alone, each event costs O(h) and the Poincare points
+            # converge at first order in h. Done here, before this step's strobe, so that the strobe
+            # interpolates to the corrected end. A jump across the whole backlash within one step is left alone,
+            # and with no backlash the separated state is the single point delta = 0: no event. (Written out
+            # rather than as a helper: an inlined call with array arguments costs atomic reference-count
+            # updates on each of them.)
+            if diag[D_STATE] != cp[0] and diag[D_STATE] * cp[0] == 0.0 and cp[3] > 0.0:
+                s_new = diag[D_STATE]
+                s_old = cp[0]
+                side = s_new + s_old  # the flank: +1 drive side, -1 back side
+                g_old = side * cp[1] - cp[3]
+                g_new = side * diag[D_DELTA] - 0.5 * diag[D_BACKLASH]
+                theta = min(max(g_old / (g_old - g_new), 0.0), 1.0)
+                rate = cp[2] + theta * (diag[D_DELTA_RATE] - cp[2])
+                came = abs(s_new) - abs(s_old)  # +1: contact began, -1: it ended
+                _event_correction(event_table, theta, step, came * mp[P_C_MESH] * rate,
+                                  came * diag[D_STIFFNESS] * rate, rows, Y_A, Y_C, diag[D_COS_PHI], diag[D_SIN_PHI],
+                                  1.0, eta, eta_dot, ring, cur)
+                event = True
+            if n_inside > 0 or prev_inside > 0:
+                for j in range(12):
+                    r = Y_BEARING + j
+                    g_old = abs(yp[r]) - bcl[j]
+                    g_new = abs(y[r]) - bcl[j]
+                    if (g_old < 0.0) != (g_new < 0.0):
+                        theta = min(max(g_old / (g_old - g_new), 0.0), 1.0)
+                        came = 1.0 if g_new >= 0.0 else -1.0
+                        _event_correction(event_table, theta, step, came * bc[j] * yd[r], came * bk[j] * yd[r],
+                                          rows, r, r, 1.0, 0.0, 0.0, eta, eta_dot, ring, cur)
+                        event = True
+            if not event:
+                break
+        omega_law = omega_m
         has_prev = True
-        history = min(history + 1, 2)
+        history = min(history + 1, 1 if event else 2)  # after an event only this step's force was moved
         cur, prev, prev2 = prev2, cur, prev
         if strobe_here:
             # Poincare strobe inside the step: cubic Hermite on (eta, eta') in the step fraction theta.
@@ -496,18 +507,17 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
             for i in range(nm):
                 ei[i] = h00 * eta0[i] + h10 * step * eta_dot0[i] + h01 * eta[i] + h11 * step * eta_dot[i]
                 edi[i] = (d00 * eta0[i] + d01 * eta[i]) / step + d10 * eta_dot0[i] + d11 * eta_dot[i]
-            _project(rows, ei, edi, y, yd)
-            nonlinear_forces(y, yd, 0.0, omega_m, mp, table, bk, bc, bcl, Q, diag)
+            _project(rows, ei, edi, ys, yds)
+            nonlinear_forces(ys, yds, 0.0, omega_m, mp, table, bk, bc, bcl, Qs, diags)
             if n_strobe < capacity:
                 strobe_out[n_strobe, 0] = t + theta * step
                 _torsion(trows, ei, tors)
-                write_channels(y, tors, diag, speed, 0.0, strobe_out, n_strobe, 1)
+                write_channels(ys, tors, diags, speed, 0.0, strobe_out, n_strobe, 1)
                 n_strobe += 1
             else:
                 clock[3] = n_strobe
                 return STATUS_STROBE_OVERFLOW, -1, t
-            new_phase -= TWO_PI
-        phase = new_phase
+        phase = phase_end
     t = t_start + n_steps * step
     clock[1] = phase
     clock[2] = history
@@ -516,14 +526,11 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
         eta_dot_state[i] = eta_dot[i]
     for r in range(N_PROJ):
         y_prev[r] = yp[r]
-    for r in range(4):
-        contact_prev[r] = cp[r]
     for i in range(nm):  # hand the force history back in its fixed places
         ge_prev[i] = ring[prev, i]
         ge_prev2[i] = ring[prev2, i]
     clock[3] = n_strobe
     # The state handed to the next call must be sane too (a strobe row of the last step came from it).
-    _project(rows, eta, eta_dot, y, yd)
     bad, status = _check(y, yd, bound)
     if bad >= 0:
         return status, bad, t

@@ -4,9 +4,10 @@ The linear part M q'' + C q' + K q (C Rayleigh, hence diagonal in the undamped m
 flexible modes below a cutoff frequency; the free rolling mode of the gear pair is dropped because no force
 reaches it (P0 is balanced and the mesh and bearing forces are orthogonal to it, see the tests). Each retained
 mode obeys  eta'' + 2 zeta w eta' + w^2 eta = g(t),  g = Phi^T (P0 + R).  Over a step h the modal force is taken
-as the straight line g(s) = g_k + (g_k - g_{k-1}) s / h (exponential Adams-Bashforth 2: one force evaluation per
-step), and the oscillator is propagated exactly through the matrix exponential of the augmented system, so the
-retained modes impose no stability limit on h.
+as a polynomial g0 + g1 s + g2 s^2 in s = t/h (the kernel builds it by exponential Adams-Bashforth 3 from one
+force evaluation per step, see solver/kernel.py), and the oscillator is propagated exactly through the matrix
+exponential of the system augmented with the polynomial's derivatives, so the retained modes impose no
+stability limit on h.
 
 Modes below the cutoff that nothing reaches or reads are dropped too: a mode whose shape is zero on every row
 the force law and the outputs use (``coupling_rows``: the projections and the torsion rows) and which the load

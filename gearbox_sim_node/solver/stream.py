@@ -91,19 +91,19 @@ class Simulator:
         self.sample_period = 1.0 / self.sample_rate_hz
         self.step = self.sample_period / self.substeps
         self.E, self.G = self.basis.propagators(self.step)
-        # Constant-force propagator columns over fractions of the step, for the contact events' correction.
+        # Propagator columns (constant and linear force) over fractions of the step, for the contact events'
+        # correction.
         event_table = np.zeros((self.EVENT_TABLE_INTERVALS + 1, 4, self.basis.n_modes))
         for j in range(1, self.EVENT_TABLE_INTERVALS + 1):
             event_table[j] = self.basis.propagators(self.step * j / self.EVENT_TABLE_INTERVALS)[1][:, :4].T
         self.rows = np.ascontiguousarray(self.law.P @ self.basis.shapes)
         self.torsion_rows = np.ascontiguousarray(self.law.T @ self.basis.shapes)
-        # Modal vectors of the implicit coordinates (V0 . q12 and the 12 bearing translations) and their
-        # coupling through the step's force-slope coefficient G1.
+        # Modal vectors of the implicit coordinates (V0 . q12 and the 12 bearing translations).
         w = np.array([self.law.mp[P_COS_PHI0], self.law.mp[P_SIN_PHI0], 1.0])
         self.implicit_rows = np.ascontiguousarray(
             np.vstack([w @ self.rows[Y_A:Y_C + 1], self.rows[Y_BEARING:Y_BEARING + 12]]))
         # The implicit springs' force is the parabola through kappa z at t_k-1, t_k, t_k+1: z_k+1 enters with the
-        # weight (s + s^2) / 2, i.e. the propagator columns (G1 + G2) / 2.
+        # weight (s + s^2) / 2, i.e. the propagator columns (G1 + G2) / 2, which couple the implicit coordinates.
         g_end = 0.5 * (self.G[:, [1, 3]] + self.G[:, [4, 5]])
         self.implicit_coupling = (self.implicit_rows * g_end[:, 0]) @ self.implicit_rows.T
         # The kernel's copies: the mode axis zero-padded to a multiple of MODE_PADDING (whole vector
@@ -112,14 +112,15 @@ class Simulator:
         self._n_padded = -(-nm // self.MODE_PADDING) * self.MODE_PADDING
         pad = self._pad_modes
         self._kernel_arrays = (pad(self.rows), pad(self.torsion_rows), pad(self.implicit_rows),
-                               pad(self.E.T), pad(np.hstack([self.G, g_end]).T), pad(event_table), pad(self.basis.static_modal_force))
+                               pad(self.E.T), pad(np.hstack([self.G, g_end]).T), pad(event_table),
+                               pad(self.basis.static_modal_force))
         self.pinion_teeth = self.model.geometry.pinion_teeth
         self._speed = self._check_speed(speed_rpm if speed_rpm is not None else self.model.config["load"]["speed_rpm"])
         self.reset()
 
     MODE_PADDING = 8
     # The event table's resolution in the step fraction; linear interpolation between its points is exact to
-    # ~(w h / J)^2 / 8 of the correction (1e-3 for the fastest retained mode at J = 32).
+    # ~(w h / J)^2 / 8 of the correction (2e-4 for the fastest retained mode at the default step and J = 32).
     EVENT_TABLE_INTERVALS = 32
 
     def _pad_modes(self, a: np.ndarray) -> np.ndarray:
@@ -141,7 +142,6 @@ class Simulator:
         self.eta, self.eta_dot, self.ge_prev, self.ge_prev2 = (v[:nm] for v in self._modal_state)
         self.y_prev = np.zeros(N_PROJ)
         self.kappa_prev = np.zeros(13)
-        self.contact_prev = np.zeros(4)
         self.clock = np.zeros(4)
         if initial == "static":
             self.eta[:] = self.basis.project(self.model, self.model.static_equilibrium())
@@ -182,14 +182,13 @@ class Simulator:
         return {"eta": self.eta.copy(), "eta_dot": self.eta_dot.copy(), "ge_prev": self.ge_prev.copy(),
                 "ge_prev2": self.ge_prev2.copy(),
                 "y_prev": self.y_prev.copy(), "kappa_prev": self.kappa_prev.copy(),
-                "contact_prev": self.contact_prev.copy(), "clock": self.clock.copy(),
+"clock": self.clock.copy(),
                 "samples_done": self.samples_done, "speed_rpm": self._speed}
 
     def set_state(self, state: dict) -> None:
         self.eta[:], self.eta_dot[:], self.ge_prev[:] = state["eta"], state["eta_dot"], state["ge_prev"]
         self.ge_prev2[:] = state["ge_prev2"]
         self.y_prev[:], self.kappa_prev[:] = state["y_prev"], state["kappa_prev"]
-        self.contact_prev[:] = state["contact_prev"]
         self.clock[:] = state["clock"]
         self.samples_done = state["samples_done"]
         self._speed = state["speed_rpm"]
@@ -247,7 +246,7 @@ class Simulator:
         status, where, t_fail = kernel.run_chunk(
             n_samples, self.substeps, self.step, float(self.pinion_teeth), start, end,
             rows, trows, irows, self.implicit_coupling, int(self.implicit_contacts), int(self.contact_events),
-            eta, eta_dot, ge_prev, ge_prev2, self.y_prev, self.kappa_prev, self.contact_prev, self.clock, E, G,
+            eta, eta_dot, ge_prev, ge_prev2, self.y_prev, self.kappa_prev, self.clock, E, G,
             event_table, g_static, law.mp, law.table, law.bk, law.bc, law.bcl, self.bound,
             out, strobes)
         if status != kernel.STATUS_OK:
