@@ -180,23 +180,6 @@ def _advance(eta, eta_dot, ring, cur, prev, prev2, history, irows, c, a, b, E, G
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
-def _advance_explicit(eta, eta_dot, ring, cur, prev, prev2, history, E, G):
-    """_advance with no implicit spring active (the teeth in contact, the bearings outside their clearances)."""
-    p0, p1, p2 = AB_B1[history, 0], AB_B1[history, 1], AB_B1[history, 2]
-    r0, r1, r2 = AB_B2[history, 0], AB_B2[history, 1], AB_B2[history, 2]
-    for i in range(eta.shape[0]):
-        q = eta[i]
-        v = eta_dot[i]
-        ge = ring[cur, i]
-        gp = ring[prev, i]
-        gp2 = ring[prev2, i]
-        g1 = p0 * ge + p1 * gp + p2 * gp2
-        g2 = r0 * ge + r1 * gp + r2 * gp2
-        eta[i] = E[0, i] * q + E[1, i] * v + G[0, i] * ge + G[1, i] * g1 + G[4, i] * g2
-        eta_dot[i] = E[2, i] * q + E[3, i] * v + G[2, i] * ge + G[3, i] * g1 + G[5, i] * g2
-
-
-@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
 def _add_implicit(eta, eta_dot, gi, gim, G):
     """The known part of several implicit springs' force (modal vectors gi = sum kappa z_k rho and gim = sum
     kappa z_k-1 rho): the response to gi (1 - s^2) + gim (s^2 - s) / 2."""
@@ -413,8 +396,8 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
         if n_act == 1:
             s = _advance(eta, eta_dot, ring, cur, prev, prev2, history, irows, c, kappa[c] * z[c], kappa[c] * zm[c],
                          E, G)
-        else:
-            _advance_explicit(eta, eta_dot, ring, cur, prev, prev2, history, E, G)
+        else:  # no spring active, or several (added below)
+            _advance(eta, eta_dot, ring, cur, prev, prev2, history, irows, 0, 0.0, 0.0, E, G)
         if n_act > 1:
             _implicit_force(act, n_act, kappa, z, irows, gi)
             _implicit_force(act, n_act, kappa, zm, irows, gim)
