@@ -1,8 +1,9 @@
 """The fast stepping kernel: exact modal propagation with the nonlinear forces at their physical DOFs.
 
 One call advances ``n_samples`` output samples of ``substeps`` steps each, over preallocated arrays, with the
-pinion speed ramping linearly across the call. Each step evaluates the nonlinear force law once (at the step's
-start), so an output row is the state at the start of its sample interval. Poincare strobe rows are written at
+pinion speed ramping linearly across the call. Each step evaluates the nonlinear force law once, at its end,
+which serves its contact events, its strobe and the next step's start (again at a step's start while the speed
+ramps); an output row is the state at the start of its sample interval. Poincare strobe rows are written at
 every instant the mesh phase crosses a multiple of 2 pi, with the modal state interpolated inside the step by
 cubic Hermite interpolation.
 
@@ -189,12 +190,18 @@ def _add_implicit(eta, eta_dot, gi, gim, G):
         eta_dot[i] += G[2, i] * gi[i] - 0.5 * G[3, i] * gim[i] + G[5, i] * g2
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _crossing_fraction(g_start, g_end):
+    """The fraction of a step at which a gap that changed sign over it, g_start -> g_end, is zero (linear)."""
+    return min(max(g_start / (g_start - g_end), 0.0), 1.0)
+
+
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
-def _event_correction(table, theta, step, jump, slope, rows, r0, r1, c0, c1, c2, eta, eta_dot, ring, prev):
-    """A contact event inside the last step, at its fraction ``theta``: the generalised force that the step
-    left out, dQ(t') = -(jump + slope t') d on the direction d = c0 row r0 + c1 row r0+1 + c2 row r1 (t': time
-    since the event), acted over the last (1 - theta) h. Its response at the step's end is added to the state,
-    and the force history (ring[prev], the last step's explicit modal force) is moved onto the new law by
+def _event_correction(table, theta, step, jump, slope, rows, r0, r1, c0, c1, c2, eta, eta_dot, ring, k):
+    """A contact event inside a step, at its fraction ``theta``: the generalised force that the step left out,
+    dQ(t') = -(jump + slope t') d on the direction d = c0 row r0 + c1 row r0+1 + c2 row r1 (t': time since the
+    event), acted over the last (1 - theta) h. Its response at the step's end is added to the state, and the
+    step's explicit modal force (ring[k], the history the next step extrapolates) is moved onto the new law by
     dQ(-theta h). table[j] = (G0x, G1x, G0v, G1v)(j h / J): propagator columns of a force g0 + g1 s over that
     length, interpolated linearly in between."""
     n = table.shape[0] - 1
@@ -212,7 +219,7 @@ def _event_correction(table, theta, step, jump, slope, rows, r0, r1, c0, c1, c2,
         g1v = (1.0 - w) * table[j, 3, i] + w * table[j + 1, 3, i]
         eta[i] += (g0x * jump + g1x * ramp) * dg
         eta_dot[i] += (g0v * jump + g1v * ramp) * dg
-        ring[prev, i] += back * dg
+        ring[k, i] += back * dg
 
 
 # The step loop is one function: its helpers are inlined (numba IR) so that nothing is passed through a call per
@@ -291,7 +298,6 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
         ring[1, i] = ge_prev2[i]
         ring[2, i] = ge_prev[i]
     bearings_implicit = False
-    prev_inside = 0
     for c in range(n_imp):
         kappa[c] = kappa_prev[c]
         bearings_implicit |= c > 0 and kappa_prev[c] != 0.0
@@ -302,7 +308,6 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     t = t_start
     phase = clock[1]
     history = int(clock[2])  # explicit modal forces of earlier steps that are consistent with the current law
-    has_prev = history > 0
     n_strobe = 0
     capacity = strobe_out.shape[0]
     sample = 0
@@ -348,7 +353,7 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
         changed = False
         if implicit:
             z[0] = nominal_mesh_deflection(y, cphi0, sphi0)
-            zm[0] = nominal_mesh_deflection(yp, cphi0, sphi0) if has_prev else z[0]
+            zm[0] = nominal_mesh_deflection(yp, cphi0, sphi0) if history > 0 else z[0]
             k0 = mp[P_K_MEAN] if abs(diag[D_DELTA]) < 0.5 * diag[D_BACKLASH] else 0.0  # strictly inside
             kappa[0] = k0
             changed = k0 != kappa_prev[0]
@@ -365,7 +370,7 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                 for j in range(12):
                     x = y[Y_BEARING + j]
                     z[1 + j] = x
-                    zm[1 + j] = yp[Y_BEARING + j] if has_prev else x
+                    zm[1 + j] = yp[Y_BEARING + j] if history > 0 else x
                     if abs(x) < bcl[j]:
                         kappa[1 + j] = bk[j]
                         act[n_act] = 1 + j
@@ -376,15 +381,15 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                     changed |= kappa[1 + j] != kappa_prev[1 + j]
             bearings_implicit = n_inside > 0
             if changed:
-                history = min(history, 1)  # only the last step's force is moved onto the new split
                 for c in range(n_imp):
                     dk = kappa[c] - kappa_prev[c]
-                    if dk != 0.0 and has_prev:
+                    if dk != 0.0 and history > 0:
                         zpc = nominal_mesh_deflection(yp, cphi0, sphi0) if c == 0 else yp[Y_BEARING + c - 1]
                         dkz = dk * zpc
                         for i in range(nm):
                             ring[prev, i] -= dkz * irows[c, i]
                     kappa_prev[c] = kappa[c]
+                history = min(history, 1)  # only the last step's force was moved onto the new split
         _modal_force(rows, Q, g_static, ring, cur)
         new_phase = phase + omega_m * step
         strobe_here = new_phase >= TWO_PI
@@ -458,7 +463,7 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                 side = s_new + s_old  # the flank: +1 drive side, -1 back side
                 g_old = side * cp[1] - cp[3]
                 g_new = side * diag[D_DELTA] - 0.5 * diag[D_BACKLASH]
-                theta = min(max(g_old / (g_old - g_new), 0.0), 1.0)
+                theta = _crossing_fraction(g_old, g_new)
                 rate = cp[2] + theta * (diag[D_DELTA_RATE] - cp[2])
                 came = abs(s_new) - abs(s_old)  # +1: contact began, -1: it ended
                 _event_correction(event_table, theta, step, came * mp[P_C_MESH] * rate,
@@ -471,7 +476,7 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                     g_old = abs(yp[r]) - bcl[j]
                     g_new = abs(y[r]) - bcl[j]
                     if (g_old < 0.0) != (g_new < 0.0):
-                        theta = min(max(g_old / (g_old - g_new), 0.0), 1.0)
+                        theta = _crossing_fraction(g_old, g_new)
                         came = 1.0 if g_new >= 0.0 else -1.0
                         _event_correction(event_table, theta, step, came * bc[j] * yd[r], came * bk[j] * yd[r],
                                           rows, r, r, 1.0, 0.0, 0.0, eta, eta_dot, ring, cur)
@@ -479,7 +484,6 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
             if not event:
                 break
         omega_law = omega_m
-        has_prev = True
         history = min(history + 1, 1 if event else 2)  # after an event only this step's force was moved
         cur, prev, prev2 = prev2, cur, prev
         if strobe_here:

@@ -67,20 +67,16 @@ class ModalBasis:
         """(E, G), (nm, 4) and (nm, 6): [eta, eta'](h) = E [eta, eta'](0) + G [g0, g1, g2] for a modal force
         g(s) = g0 + g1 s + g2 s^2, s = t/h (step h in s); E packed as (E00, E01, E10, E11), G as (eta from g0,
         eta from g1, eta' from g0, eta' from g1, eta from g2, eta' from g2)."""
-        nm = self.n_modes
-        E = np.empty((nm, 4))
-        G = np.empty((nm, 6))
-        for i in range(nm):
-            w = 2 * math.pi * self.frequencies_hz[i]
-            z = self.damping_ratios[i]
-            # Augmented with the force polynomial's derivatives in s: f, df/ds, d2f/ds2 (the last constant).
-            a = np.zeros((5, 5))
-            a[0, 1] = 1.0
-            a[1, 0], a[1, 1], a[1, 2] = -w * w, -2 * z * w, 1.0
-            a[2, 3] = a[3, 4] = 1.0 / step
-            x = scipy.linalg.expm(a * step)
-            E[i] = x[0, 0], x[0, 1], x[1, 0], x[1, 1]
-            G[i] = x[0, 2], x[0, 3], x[1, 2], x[1, 3], 2 * x[0, 4], 2 * x[1, 4]
+        w = 2 * math.pi * self.frequencies_hz
+        # Per mode, the oscillator augmented with the force polynomial's derivatives in s: f, df/ds, d2f/ds2
+        # (the last constant); one batched matrix exponential for all modes.
+        a = np.zeros((self.n_modes, 5, 5))
+        a[:, 0, 1] = 1.0
+        a[:, 1, 0], a[:, 1, 1], a[:, 1, 2] = -w * w, -2 * self.damping_ratios * w, 1.0
+        a[:, 2, 3] = a[:, 3, 4] = 1.0 / step
+        x = scipy.linalg.expm(a * step)
+        E = np.stack([x[:, 0, 0], x[:, 0, 1], x[:, 1, 0], x[:, 1, 1]], axis=1)
+        G = np.stack([x[:, 0, 2], x[:, 0, 3], x[:, 1, 2], x[:, 1, 3], 2 * x[:, 0, 4], 2 * x[:, 1, 4]], axis=1)
         return E, G
 
     def project(self, model, q: np.ndarray) -> np.ndarray:

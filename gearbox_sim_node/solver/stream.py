@@ -137,7 +137,8 @@ class Simulator:
 
     def _reset(self, initial: str) -> None:
         nm = self.basis.n_modes
-        # The kernel works on the padded vectors; eta, eta_dot and ge_prev are views of their retained modes.
+        # The kernel works on the padded vectors; eta, eta_dot, ge_prev and ge_prev2 are views of their retained
+        # modes.
         self._modal_state = np.zeros((4, self._n_padded))
         self.eta, self.eta_dot, self.ge_prev, self.ge_prev2 = (v[:nm] for v in self._modal_state)
         self.y_prev = np.zeros(N_PROJ)
@@ -180,9 +181,8 @@ class Simulator:
 
     def get_state(self) -> dict:
         return {"eta": self.eta.copy(), "eta_dot": self.eta_dot.copy(), "ge_prev": self.ge_prev.copy(),
-                "ge_prev2": self.ge_prev2.copy(),
-                "y_prev": self.y_prev.copy(), "kappa_prev": self.kappa_prev.copy(),
-"clock": self.clock.copy(),
+                "ge_prev2": self.ge_prev2.copy(), "y_prev": self.y_prev.copy(), "kappa_prev": self.kappa_prev.copy(),
+                "clock": self.clock.copy(),
                 "samples_done": self.samples_done, "speed_rpm": self._speed}
 
     def set_state(self, state: dict) -> None:
