@@ -276,15 +276,18 @@ def run_sweep(cfg: dict, spec: SweepSpec, out: str | Path, *, workers: int | Non
     # while the file is being written takes effect once the block is complete (and then only the end is written).
     interrupt = {"writing": False, "pending": False}
 
+    def write(b: BlockResult) -> None:
+        """Append a block at the end of the file's simulated time, which it then moves on."""
+        rec.write_block(b, state["offset"])
+        state["offset"] += b.duration_s
+
     def absorb(r: BlockResult) -> None:
         pending[r.indices[0]] = r
         state["done"] += len(r.indices)
         interrupt["writing"] = True
         try:
             while state["next"] < len(order) and order[state["next"]] in pending:
-                b = pending.pop(order[state["next"]])
-                rec.write_block(b, state["offset"])
-                state["offset"] += b.duration_s
+                write(pending.pop(order[state["next"]]))
                 state["next"] += 1
             rec.bag.flush()
         finally:
@@ -340,7 +343,7 @@ def run_sweep(cfg: dict, spec: SweepSpec, out: str | Path, *, workers: int | Non
         if client is not None:
             client.close()
         for first in sorted(pending):  # finished, but after a block that did not finish
-            rec.write_block(pending.pop(first), state["offset"])
+            write(pending.pop(first))
         rec.close(state["offset"], aborted)
         for sig, handler in previous_handlers.items():
             signal.signal(sig, handler)

@@ -186,3 +186,43 @@ def test_a_signal_while_a_block_is_written_lets_the_block_finish(tmp_path, monke
     assert all(len(s.strobe_time) == 10 for s in steps)
     assert [e["event"] for e in rec.events].count("record_start") == [e["event"] for e in rec.events].count(
         "record_end") == 2
+
+
+def test_blocks_finished_out_of_order_before_an_interrupt_follow_each_other_in_time(fe, tmp_path, monkeypatch):
+    """Ctrl-C while block 0 still runs but blocks 2 and 1 are done: both are appended after one another (not at
+    the same simulated time), each step keeps its own strobes, and the aborted marker comes last in time."""
+    import concurrent.futures as cf
+
+    class InProcessPool:  # runs each block at submit time, so the order of completion is the test's to choose
+        _processes = {}
+
+        def __init__(self, *args, **kwargs):
+            pass
+
+        def submit(self, fn, *args):
+            f = cf.Future()
+            f.set_result(fn(*args))
+            return f
+
+        def shutdown(self, wait=True, cancel_futures=False):
+            pass
+
+    def block_2_then_1_then_interrupt(futures):
+        yield futures[2]
+        yield futures[1]
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cf, "ProcessPoolExecutor", InProcessPool)
+    monkeypatch.setattr(cf, "as_completed", block_2_then_1_then_interrupt)
+    spec = make_spec(fe, "speed_rpm", [3000.0, 3100.0, 3200.0, 3300.0, 3400.0, 3500.0], None, 5, 10)
+    out = tmp_path / "out_of_order.mcap"
+    summary = run_sweep(fe, spec, out, workers=2, steps_per_block=2, progress=False)
+    assert summary["blocks"] == 3 and summary["aborted"].startswith("interrupted")
+    rec = read_recording(out)
+    times = [e["time"] for e in rec.events]
+    assert times == sorted(times) and rec.events[-1]["event"] == "aborted"
+    steps = rec.sweep_steps()
+    assert sorted(s.step for s in steps) == [2, 3, 4, 5]
+    windows = sorted((s.record_start_s, s.record_end_s) for s in steps)
+    assert all(a_end <= b_start for (_, a_end), (b_start, _) in zip(windows, windows[1:]))
+    assert all(len(s.strobe_time) == 10 for s in steps)
