@@ -129,24 +129,52 @@ class BlockResult:
     indices: list[int]
     steps: list[StepResult] = field(default_factory=list)
     duration_s: float = 0.0  # simulated time of the whole block
+    stopped: bool = False  # the stop flag ended the block before its last step (``steps`` has the finished ones)
 
 
-def _advance(sim, n_samples: int) -> None:
+class StopFlag:
+    """Raised once (by a signal handler, or by hand) to stop a sweep where it is; ``is_set`` is all a block reads,
+    so a ``multiprocessing.Event`` does the same across processes."""
+
+    def __init__(self) -> None:
+        self.raised = False
+
+    def set(self) -> None:
+        self.raised = True
+
+    def is_set(self) -> bool:
+        return self.raised
+
+
+class _Stopped(Exception):
+    """A block's step cut short by its stop flag (internal: run_block keeps the steps before it)."""
+
+
+def _advance(sim, n_samples: int, stop) -> None:
     """Run ``n_samples`` (the settling), in bounded chunks whose output is not kept."""
     while n_samples > 0:
+        if stop is not None and stop.is_set():
+            raise _Stopped
         n = min(n_samples, MAX_CHUNK_SAMPLES)
         sim.run(n)
         n_samples -= n
 
 
-def run_block(cfg: dict, spec: SweepSpec, indices: list[int]) -> BlockResult:
-    """Run the steps ``indices`` in order, each continuing from the previous one (top level: picklable)."""
+def run_block(cfg: dict, spec: SweepSpec, indices: list[int], stop=None) -> BlockResult:
+    """Run the steps ``indices`` in order, each continuing from the previous one (top level: picklable).
+
+    ``stop`` (anything with ``is_set()``) is read between chunks of at most MAX_CHUNK_SAMPLES samples: once it
+    is set the block ends there and returns the steps it finished (``stopped`` is then True); the step in
+    progress is dropped, never recorded in part."""
     from .blas import one_blas_thread  # noqa: PLC0415
 
     with one_blas_thread():
         result = BlockResult(list(indices))
         sim, offset = None, 0.0  # offset: block time already used by earlier simulators (after a blow-up)
         for i in indices:
+            if stop is not None and stop.is_set():
+                result.stopped = True
+                break
             v = spec.values[i]
             if sim is None:  # the block's first step, or the first after a blow-up: from the static equilibrium
                 sim = make_simulator(validate(apply_overrides(cfg, spec.overrides(v))), speed_rpm=spec.speed_of(v))
@@ -156,10 +184,12 @@ def run_block(cfg: dict, spec: SweepSpec, indices: list[int]) -> BlockResult:
                 sim = sim.reconfigured(spec.overrides(v))
             t_settle = offset + sim.time
             try:
-                _advance(sim, samples_for_periods(sim, spec.settle_periods))
+                _advance(sim, samples_for_periods(sim, spec.settle_periods), stop)
                 t0 = offset + sim.time
                 chunks, got = [], 0
                 while got < spec.record_periods:
+                    if stop is not None and stop.is_set():
+                        raise _Stopped
                     c = sim.run(min(MAX_CHUNK_SAMPLES, samples_for_strobes(sim, spec.record_periods - got)))
                     chunks.append(c)
                     got += len(c.strobe_time)
@@ -167,11 +197,17 @@ def run_block(cfg: dict, spec: SweepSpec, indices: list[int]) -> BlockResult:
                 result.steps.append(StepResult(i, v, spec.speed_of(v), 0.0, None, t_settle, t_settle, str(exc)))
                 offset, sim = offset + sim.time, None
                 continue
+            except _Stopped:
+                result.stopped = True
+                break
             chunk = Chunk.concatenate(chunks)
             chunk.time += offset
             chunk.strobe_time += offset
             result.steps.append(StepResult(i, v, sim.speed_rpm, t0 - t_settle, chunk, t0, offset + sim.time))
-        result.duration_s = offset + (sim.time if sim is not None else 0.0)
+        if result.stopped:  # its time ends with its last finished step: what follows must not overlap the dropped one
+            result.duration_s = result.steps[-1].record_end_s if result.steps else 0.0
+        else:
+            result.duration_s = offset + (sim.time if sim is not None else 0.0)
         return result
 
 
@@ -238,21 +274,54 @@ class SweepRecorder:
         self.bag.close()
 
 
-def _ignore_sigint() -> None:
-    """Worker processes leave Ctrl-C to the parent, which keeps what is finished and stops them."""
+class _WorkerStop:
+    """A worker's stop flag: the parent's event, or a SIGTERM sent to the worker itself (a process group's
+    SIGTERM reaches the workers too). The handler only sets a local flag: a multiprocessing Event's lock is not
+    safe to take from a handler that may have interrupted its holder."""
+
+    def __init__(self, event) -> None:
+        self.event = event
+        self.terminated = False
+
+    def is_set(self) -> bool:
+        return self.terminated or self.event.is_set()
+
+
+_WORKER_STOP: _WorkerStop | None = None  # in a sweep's worker process
+
+
+def _start_worker(stop_event) -> None:
+    """Worker processes leave Ctrl-C to the parent, which tells them to stop through ``stop_event``; they are
+    never killed, so they must stop themselves on SIGTERM, at their next chunk."""
     import signal  # noqa: PLC0415
 
+    global _WORKER_STOP
+    _WORKER_STOP = _WorkerStop(stop_event)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, lambda signum, frame: setattr(_WORKER_STOP, "terminated", True))
+
+
+def _run_block_in_worker(cfg: dict, spec: SweepSpec, indices: list[int]) -> BlockResult:
+    return run_block(cfg, spec, indices, _WORKER_STOP)
+
+
+POLL_S = 0.2  # how often the parent looks for a stop request while blocks run elsewhere, s
 
 
 def run_sweep(cfg: dict, spec: SweepSpec, out: str | Path, *, workers: int | None = None,
               dask_scheduler: str | None = None, steps_per_block: int = STEPS_PER_BLOCK,
-              progress: bool | None = None, compression: str = "none") -> dict:
+              progress: bool | None = None, compression: str = "none", stop: StopFlag | None = None) -> dict:
     """Run the sweep and write ``out``; returns a summary.
 
-    Each block is written as soon as the blocks before it are (and the file flushed), so an interrupted sweep
-    (Ctrl-C or SIGTERM) keeps every finished block: the ones not yet in order are appended, an ``aborted``
-    marker ends the file and ``aborted`` in the summary says how many steps were done."""
+    Each block is written as soon as the blocks before it are (and the file flushed). Ctrl-C or SIGTERM (or
+    ``stop`` set by the caller) stops the sweep without losing what is finished: the running blocks stop at
+    their next chunk and keep their finished steps, blocks not yet in order are appended, an ``aborted`` marker
+    ends the file and ``aborted`` in the summary says how many steps were done.
+
+    The signal handler only raises the stop flag, which the loop reads between blocks and every POLL_S; it
+    never raises into the middle of a write or of the process pool's own locking, and the worker processes are
+    never killed (a process killed while it sends its result leaves the pool's result pipe half-written, and the
+    pool's shutdown then waits on it forever)."""
     import os  # noqa: PLC0415
     import signal  # noqa: PLC0415
     import threading  # noqa: PLC0415
@@ -270,78 +339,91 @@ def run_sweep(cfg: dict, spec: SweepSpec, out: str | Path, *, workers: int | Non
     rec.start()
     order = [b[0] for b in blocks]
     pending: dict[int, BlockResult] = {}
-    state = {"next": 0, "offset": 0.0, "done": 0}
-
-    # Ctrl-C and SIGTERM stop the sweep, but never in the middle of writing a block: a signal that arrives
-    # while the file is being written takes effect once the block is complete (and then only the end is written).
-    interrupt = {"writing": False, "pending": False}
+    state = {"next": 0, "offset": 0.0, "done": 0, "stopped": False}
+    stop = stop if stop is not None else StopFlag()
 
     def write(b: BlockResult) -> None:
         """Append a block at the end of the file's simulated time, which it then moves on."""
+        if not b.steps:  # stopped before its first step finished
+            return
         rec.write_block(b, state["offset"])
         state["offset"] += b.duration_s
 
     def absorb(r: BlockResult) -> None:
         pending[r.indices[0]] = r
-        state["done"] += len(r.indices)
-        interrupt["writing"] = True
-        try:
-            while state["next"] < len(order) and order[state["next"]] in pending:
-                write(pending.pop(order[state["next"]]))
-                state["next"] += 1
-            rec.bag.flush()
-        finally:
-            interrupt["writing"] = False
+        state["done"] += len(r.steps)
+        state["stopped"] |= r.stopped
+        while state["next"] < len(order) and order[state["next"]] in pending:
+            write(pending.pop(order[state["next"]]))
+            state["next"] += 1
+        rec.bag.flush()
         if bar is not None:
-            bar.update(len(r.indices))
-        if interrupt["pending"]:
-            raise KeyboardInterrupt
+            bar.update(len(r.steps))
 
     def on_signal(signum, frame):
-        if interrupt["writing"]:
-            interrupt["pending"] = True
-        else:
-            raise KeyboardInterrupt
+        stop.set()
 
-    aborted = None
     t0 = _time.perf_counter()
-    client = pool = None
+    client = pool = stop_event = error = None
     previous_handlers = {}
     if threading.current_thread() is threading.main_thread():
         previous_handlers = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         if dask_scheduler:
-            from distributed import Client, as_completed  # noqa: PLC0415
+            from distributed import Client  # noqa: PLC0415
 
             client = Client(dask_scheduler)
             futures = [client.submit(run_block, cfg, spec, b, pure=False) for b in blocks]
-            for f in as_completed(futures):
-                absorb(f.result())
+            remaining = list(futures)
+            while remaining and not stop.is_set():
+                for f in [f for f in remaining if f.done()]:
+                    remaining.remove(f)
+                    absorb(f.result())
+                if remaining:
+                    _time.sleep(POLL_S)
+            if remaining:  # a cluster's running tasks cannot be cut short: what has not come back is dropped
+                client.cancel(remaining)
         elif workers == 1 or len(blocks) == 1:
             for b in blocks:
-                absorb(run_block(cfg, spec, b))
+                if stop.is_set():
+                    break
+                absorb(run_block(cfg, spec, b, stop))
         else:
             import multiprocessing as mp  # noqa: PLC0415
-            from concurrent.futures import ProcessPoolExecutor, as_completed as done  # noqa: PLC0415
+            import concurrent.futures as cf  # noqa: PLC0415
 
-            pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                                       initializer=_ignore_sigint)
-            futures = [pool.submit(run_block, cfg, spec, b) for b in blocks]
-            for f in done(futures):
-                absorb(f.result())
-    except KeyboardInterrupt:
-        aborted = f"interrupted: {state['done']} of {len(spec.values)} steps done"
+            ctx = mp.get_context("spawn")
+            stop_event = ctx.Event()  # read by the workers (StopFlag is this process's alone)
+            pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_start_worker,
+                                          initargs=(stop_event,))
+            futures = [pool.submit(_run_block_in_worker, cfg, spec, b) for b in blocks]
+            remaining = set(futures)
+            while remaining and not stop.is_set():
+                finished, remaining = cf.wait(remaining, timeout=POLL_S, return_when=cf.FIRST_COMPLETED)
+                for f in sorted(finished, key=futures.index):
+                    absorb(f.result())
+            if remaining:
+                stop_event.set()  # the running blocks return their finished steps at their next chunk
+                pool.shutdown(wait=True, cancel_futures=True)  # and the queued ones at once
+                for f in sorted(remaining, key=futures.index):
+                    if not f.cancelled():
+                        absorb(f.result())
+    except BaseException as exc:  # a block that failed (not one that diverged: that is a result)
+        error = exc
+        raise
     finally:
-        interrupt["writing"] = True  # a further signal must not cut the end of the file short
         if bar is not None:
             bar.close()
         if pool is not None:
-            if aborted:
-                for p in list(getattr(pool, "_processes", {}).values()):  # running blocks are not waited for
-                    p.terminate()
+            stop_event.set()  # after a failure the other running blocks need not run on
             pool.shutdown(wait=True, cancel_futures=True)
         if client is not None:
             client.close()
+        aborted = None
+        if error is not None:
+            aborted = f"failed: {type(error).__name__}: {error}; {state['done']} of {len(spec.values)} steps done"
+        elif (stop.is_set() or state["stopped"]) and state["done"] < len(spec.values):
+            aborted = f"interrupted: {state['done']} of {len(spec.values)} steps done"
         for first in sorted(pending):  # finished, but after a block that did not finish
             write(pending.pop(first))
         rec.close(state["offset"], aborted)

@@ -118,13 +118,18 @@ def test_a_local_dask_cluster_gives_the_same_poincare_points(fe, tmp_path):
     assert np.array_equal(a.strobes, b.strobes) and np.array_equal(a.strobe_time, b.strobe_time)
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_an_interrupted_sweep_keeps_the_finished_steps(tmp_path, sig):
+@pytest.mark.parametrize("sig, to_group", [(signal.SIGINT, False), (signal.SIGTERM, False), (signal.SIGINT, True),
+                                           (signal.SIGTERM, True)],
+                         ids=["SIGINT", "SIGTERM", "SIGINT to the group", "SIGTERM to the group"])
+def test_an_interrupted_sweep_keeps_the_finished_steps(tmp_path, sig, to_group):
+    """To the group: the worker processes get the signal too, as from a terminal's Ctrl-C or a supervisor."""
+    import os
+
     out = tmp_path / "cut.mcap"
     proc = subprocess.Popen([sys.executable, "-m", "gearbox_sim_node.cli", "sweep", "--start", "100", "--stop",
                              "400", "--steps", "40", "--settle-periods", "300", "--record-periods", "100",
                              "--workers", "2", "--steps-per-block", "4", "--out", str(out), "--no-progress"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
 
     def steps_on_disk():
         try:
@@ -137,7 +142,7 @@ def test_an_interrupted_sweep_keeps_the_finished_steps(tmp_path, sig):
     while steps_on_disk() < 4 and time.monotonic() < end and proc.poll() is None:
         time.sleep(0.2)
     assert proc.poll() is None, "the sweep ended before it could be interrupted"
-    proc.send_signal(sig)
+    os.killpg(proc.pid, sig) if to_group else proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 1, stderr
     rec = read_recording(out)
@@ -192,32 +197,44 @@ def test_blocks_finished_out_of_order_before_an_interrupt_follow_each_other_in_t
     """Ctrl-C while block 0 still runs but blocks 2 and 1 are done: both are appended after one another (not at
     the same simulated time), each step keeps its own strobes, and the aborted marker comes last in time."""
     import concurrent.futures as cf
+    import os
 
-    class InProcessPool:  # runs each block at submit time, so the order of completion is the test's to choose
-        _processes = {}
+    submitted = []  # the pool's futures, in block order
 
+    class InProcessPool:  # runs each block but the first at submit time; block 0 never finishes
         def __init__(self, *args, **kwargs):
             pass
 
-        def submit(self, fn, *args):
+        def submit(self, fn, cfg, spec, block):
             f = cf.Future()
-            f.set_result(fn(*args))
+            if block[0] != 0:
+                f.set_result(run_block(cfg, spec, block))
+            submitted.append(f)
             return f
 
         def shutdown(self, wait=True, cancel_futures=False):
-            pass
+            if cancel_futures:
+                for f in submitted:
+                    f.cancel()
 
-    def block_2_then_1_then_interrupt(futures):
-        yield futures[2]
-        yield futures[1]
-        raise KeyboardInterrupt
+    calls = []
+
+    def block_2_then_1_then_interrupt(fs, timeout=None, return_when=None):
+        calls.append(1)
+        f0, f1, f2 = submitted
+        if len(calls) == 1:
+            return {f2}, {f0, f1}
+        if len(calls) == 2:
+            os.kill(os.getpid(), signal.SIGINT)  # the handler raises the stop flag; the loop then ends
+            return {f1}, {f0}
+        raise AssertionError("the loop went on after the interrupt")
 
     monkeypatch.setattr(cf, "ProcessPoolExecutor", InProcessPool)
-    monkeypatch.setattr(cf, "as_completed", block_2_then_1_then_interrupt)
+    monkeypatch.setattr(cf, "wait", block_2_then_1_then_interrupt)
     spec = make_spec(fe, "speed_rpm", [3000.0, 3100.0, 3200.0, 3300.0, 3400.0, 3500.0], None, 5, 10)
     out = tmp_path / "out_of_order.mcap"
     summary = run_sweep(fe, spec, out, workers=2, steps_per_block=2, progress=False)
-    assert summary["blocks"] == 3 and summary["aborted"].startswith("interrupted")
+    assert summary["blocks"] == 3 and summary["aborted"].startswith("interrupted: 4 of 6")
     rec = read_recording(out)
     times = [e["time"] for e in rec.events]
     assert times == sorted(times) and rec.events[-1]["event"] == "aborted"
@@ -226,3 +243,46 @@ def test_blocks_finished_out_of_order_before_an_interrupt_follow_each_other_in_t
     windows = sorted((s.record_start_s, s.record_end_s) for s in steps)
     assert all(a_end <= b_start for (_, a_end), (b_start, _) in zip(windows, windows[1:]))
     assert all(len(s.strobe_time) == 10 for s in steps)
+
+
+def test_a_stopped_block_keeps_its_finished_steps_and_drops_the_one_in_progress(fe, monkeypatch):
+    from gearbox_sim_node import sweep as sweep_module
+    from gearbox_sim_node.sweep import StopFlag
+
+    spec = make_spec(fe, "speed_rpm", [3000.0, 3100.0, 3200.0], None, 5, 10)
+    whole = run_block(fe, spec, [0, 1, 2])
+    stop, concatenate = StopFlag(), sweep_module.Chunk.concatenate
+
+    def concatenate_then_stop(chunks):  # the stop arrives as the first step ends: the second must not run
+        stop.set()
+        return concatenate(chunks)
+
+    monkeypatch.setattr(sweep_module.Chunk, "concatenate", staticmethod(concatenate_then_stop))
+    cut = run_block(fe, spec, [0, 1, 2], stop)
+    assert cut.stopped and not whole.stopped
+    assert [s.index for s in cut.steps] == [0]
+    assert np.array_equal(cut.steps[0].chunk.strobe_data, whole.steps[0].chunk.strobe_data)
+    assert cut.duration_s == cut.steps[0].record_end_s < whole.duration_s
+    stop = StopFlag()
+    stop.set()
+    assert run_block(fe, spec, [0, 1], stop).steps == []
+
+
+def test_a_block_that_fails_leaves_a_readable_file_that_says_so(fe, tmp_path, monkeypatch):
+    from gearbox_sim_node import sweep as sweep_module
+
+    spec = make_spec(fe, "speed_rpm", [3000.0, 3100.0, 3200.0, 3300.0], None, 5, 10)
+    original = sweep_module.run_block
+
+    def second_block_fails(cfg, spec, block, stop=None):
+        if block[0] != 0:
+            raise MemoryError("out of memory in the test")
+        return original(cfg, spec, block, stop)
+
+    monkeypatch.setattr(sweep_module, "run_block", second_block_fails)
+    out = tmp_path / "failed.mcap"
+    with pytest.raises(MemoryError):
+        run_sweep(fe, spec, out, workers=1, steps_per_block=2, progress=False)
+    rec = read_recording(out)
+    assert not rec.truncated and len(rec.sweep_steps()) == 2
+    assert rec.events[-1]["event"] == "aborted" and rec.events[-1]["reason"].startswith("failed: MemoryError")
