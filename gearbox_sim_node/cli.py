@@ -328,8 +328,11 @@ def _dispatch(args) -> int:
 
                 if args.out.exists():
                     raise ConfigError(f"--out: {args.out} exists; accepted: a new file")
-                run_sweep(cfg, make_spec(cfg, "speed_rpm", [speed], None, int(math.ceil(args.settle_periods)),
-                                         int(math.ceil(args.mesh_periods))), args.out, workers=1, progress=False)
+                written = run_sweep(cfg, make_spec(cfg, "speed_rpm", [speed], None, int(math.ceil(args.settle_periods)),
+                                                   int(math.ceil(args.mesh_periods))), args.out, workers=1,
+                                    progress=False)
+                if written["aborted"]:
+                    raise RuntimeError(f"--out {args.out}: {written['aborted']}")
                 summary["out"] = str(args.out)
             elif args.out is not None:
                 args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -86,7 +86,9 @@ def _run(study: Study, recordings: Path, settle: int, record: int, workers, log,
     if path.exists():
         path.unlink()
     t0 = time.perf_counter()
-    run_sweep(cfg, spec, path, workers=workers if len(study.values) > 1 else 1, progress=False)
+    summary = run_sweep(cfg, spec, path, workers=workers if len(study.values) > 1 else 1, progress=False)
+    if summary["aborted"]:  # Ctrl-C: the studies after this one are not started
+        raise RuntimeError(f"{study.key}: {summary['aborted']} (its recording {path} keeps them)")
     study.recording = path
     study.rec = read_recording(path)
     study.result = classify_sweep(study.rec)

@@ -36,3 +36,18 @@ def test_every_figure_of_the_paper_has_a_study():
     sweeps, points = studies(quick=True)
     figures = {f.strip() for s in sweeps for f in s.figure.split(",")} | {p.figure for g in points.values() for p in g}
     assert figures == {"7", "8", "9", "10", "11", "12", "13", "14", "15", "16", "17", "18"}
+
+
+def test_an_interrupted_study_stops_the_reproduction(tmp_path, monkeypatch):
+    """Ctrl-C inside a study's sweep (run_sweep then returns with ``aborted``) must not go on to the next one."""
+    import pytest
+
+    from gearbox_sim_node import paper
+    from gearbox_sim_node.sweep import StopFlag, run_sweep
+
+    stop = StopFlag()
+    stop.set()  # as the signal handler would, before the first block
+    monkeypatch.setattr(paper, "run_sweep", lambda *a, **k: run_sweep(*a, **k, stop=stop))
+    study = paper.Study("cut", "11", "3000 r/min", "coupled", "speed_rpm", [3000.0])
+    with pytest.raises(RuntimeError, match="cut: interrupted: 0 of 1 steps done"):
+        paper._run(study, tmp_path, 5, 5, 1, None, (None, ()))
