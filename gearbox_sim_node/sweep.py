@@ -153,7 +153,7 @@ class _Stopped(Exception):
 def _advance(sim, n_samples: int, stop) -> None:
     """Run ``n_samples`` (the settling), in bounded chunks whose output is not kept."""
     while n_samples > 0:
-        if stop is not None and stop.is_set():
+        if stop.is_set():
             raise _Stopped
         n = min(n_samples, MAX_CHUNK_SAMPLES)
         sim.run(n)
@@ -168,11 +168,12 @@ def run_block(cfg: dict, spec: SweepSpec, indices: list[int], stop=None) -> Bloc
     progress is dropped, never recorded in part."""
     from .blas import one_blas_thread  # noqa: PLC0415
 
+    stop = stop if stop is not None else StopFlag()
     with one_blas_thread():
         result = BlockResult(list(indices))
         sim, offset = None, 0.0  # offset: block time already used by earlier simulators (after a blow-up)
         for i in indices:
-            if stop is not None and stop.is_set():
+            if stop.is_set():
                 result.stopped = True
                 break
             v = spec.values[i]
@@ -188,7 +189,7 @@ def run_block(cfg: dict, spec: SweepSpec, indices: list[int], stop=None) -> Bloc
                 t0 = offset + sim.time
                 chunks, got = [], 0
                 while got < spec.record_periods:
-                    if stop is not None and stop.is_set():
+                    if stop.is_set():
                         raise _Stopped
                     c = sim.run(min(MAX_CHUNK_SAMPLES, samples_for_strobes(sim, spec.record_periods - got)))
                     chunks.append(c)
