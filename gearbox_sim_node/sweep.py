@@ -321,8 +321,8 @@ def run_sweep(cfg: dict, spec: SweepSpec, out: str | Path, *, workers: int | Non
 
     The signal handler only raises the stop flag, which the loop reads between blocks and every POLL_S; it
     never raises into the middle of a write or of the process pool's own locking, and the worker processes are
-    never killed (a process killed while it sends its result leaves the pool's result pipe half-written, and the
-    pool's shutdown then waits on it forever)."""
+    never killed. (The earlier way, KeyboardInterrupt raised from the handler and the workers terminated, once
+    left a sweep hung after SIGINT on CI, for 120 s and more; which of the two did it was not found.)"""
     import os  # noqa: PLC0415
     import signal  # noqa: PLC0415
     import threading  # noqa: PLC0415
