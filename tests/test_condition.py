@@ -246,6 +246,44 @@ def test_degenerate_revolutions_give_no_rows():
                                                            "wheel_tacho": np.zeros_like(t)}, TEETH).values())
 
 
+def test_revolutions_indicated_together_equal_one_at_a_time_around_a_degenerate_one():
+    """add_many stacks a block's TSAs into one FFT call; the rows, the skipped count and NA4's running variance
+    (which only the TSAs that give a row feed) must be those of one revolution at a time, also when a non-finite
+    revolution in the middle of the block spoils the TSAs that include it."""
+    z = TEETH[0]
+    s = cm.MonitorSettings(tsa_revolutions=3)
+    n = s.points_per_rev[0]
+    angle = 2 * math.pi * np.arange(n) / n
+    rng = np.random.default_rng(5)
+    revs = []
+    for i in range(14):
+        samples = np.sin(z * angle) + 0.3 * np.sin(2 * z * angle) + 0.2 * np.sin(3 * z * angle)
+        samples = samples + rng.normal(scale=0.05 * (1 + i), size=n)  # a growing residual: NA4 moves
+        if i == 6:
+            samples[100] = math.nan
+        revs.append(cm.Revolution("pinion", i, 0.01 * i, 0.01 * (i + 1), samples))
+    single, together = cm.IndicatorState("pinion", z, s), cm.IndicatorState("pinion", z, s)
+    one_by_one = [r for r in (single.add(rev) for rev in revs) if r is not None]
+    batched = together.add_many(revs[:2]) + together.add_many(revs[2:11]) + together.add_many(revs[11:])
+    # the TSAs that include revolution 6 (ending at 6, 7 and 8) give no row
+    assert single.skipped == together.skipped == 3
+    assert len(one_by_one) == len(batched) == 14 - 2 - 3
+    assert np.array_equal(np.array(one_by_one), np.array(batched))
+    assert np.all(np.isfinite(np.array(batched)))
+    assert np.array_equal(single.tsa, together.tsa)
+    # the running total recovered once the non-finite revolution left the ring: the TSA is the last three's mean
+    assert np.allclose(together.tsa, np.mean([r.samples for r in revs[-3:]], axis=0), rtol=0, atol=1e-12)
+
+
+def test_warm_up_runs_every_step_for_both_shafts():
+    """The live monitor's warm-up (before it subscribes) must reach the indicators and the baseline of both
+    shafts, or the first real message still pays the numba compilation."""
+    for settings in (None, cm.MonitorSettings(edge_timing="encoder", points_per_rev=(1024, 2048))):
+        monitor = cm.warm_up(TEETH, settings)
+        assert all(monitor.health[s].row is not None and not monitor.health[s].learning for s in cm.SHAFTS)
+        assert monitor.settings.points_per_rev == (settings or cm.MonitorSettings()).points_per_rev
+
+
 @pytest.mark.parametrize("kw, text", [
     ({"channel": "dte"}, "channel"),
     ({"points_per_rev": (64, 4096)}, "points per revolution of the pinion"),

@@ -42,8 +42,8 @@ below ``DEGENERATE_FRACTION`` of the largest order's amplitude) yields no indica
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -335,67 +335,142 @@ class RevolutionTracker:
 
 
 class IndicatorState:
-    """One shaft's TSA ring and running residual variance; :meth:`add` turns a revolution into an indicator row."""
+    """One shaft's TSA ring and running residual variance; :meth:`add_many` turns revolutions into indicator rows.
+
+    The revolutions that one block of samples closes are indicated together: their TSAs stacked, one rfft and one
+    irfft call for all of them (the same numbers as one at a time; the call's fixed cost is paid once)."""
 
     def __init__(self, shaft: str, teeth: int, settings: MonitorSettings):
         self.shaft, self.teeth = shaft, int(teeth)
         self.n = settings.points_per_rev[SHAFT_CODES[shaft]]
         self.k = settings.tsa_revolutions
         self.sideband_orders = settings.sideband_orders
-        self._ring: deque[np.ndarray] = deque()
+        self._ring = np.zeros((self.k, self.n))  # the last k revolutions, the oldest at _slot once full
+        self._filled = 0
+        self._slot = 0
         self._sum = np.zeros(self.n)
         self._residual_mask = np.zeros(self.n // 2 + 1, dtype=np.bool_)
         self._residual_mask[regular_orders(self.n, self.teeth, settings.low_shaft_orders)] = True
         self._difference_mask = np.zeros(self.n // 2 + 1, dtype=np.bool_)
         self._difference_mask[regular_orders(self.n, self.teeth, settings.low_shaft_orders, sidebands=True)] = True
-        self._spectrum = np.empty(self.n // 2 + 1, dtype=complex)
-        self._two_spectra = np.empty((2, self.n // 2 + 1), dtype=complex)  # the residual's, the difference's
-        self._two_signals = np.empty((2, self.n))
-        self._values = np.empty(len(INDICATORS))
+        self._reserve(1)
         self._variance_sum = 0.0
         self._variance_count = 0
         self.skipped = 0
-        self.tsa: np.ndarray | None = None  # the latest TSA
+        self.tsa: np.ndarray | None = None  # the latest TSA that gave a row
+
+    def _reserve(self, m: int) -> None:
+        """Work arrays for ``m`` revolutions at once (kept, grown when a block closes more)."""
+        if getattr(self, "_capacity", 0) >= m:
+            return
+        self._capacity = m
+        nb = self.n // 2 + 1
+        self._tsas = np.empty((m, self.n))
+        self._moments = np.empty((m, 4))  # mean, m2, m4, peak-to-peak of each TSA
+        self._spectra = np.empty((m, nb), dtype=complex)
+        self._two_spectra = np.empty((2 * m, nb), dtype=complex)  # per TSA: the residual's, the difference's
+        self._two_signals = np.empty((2 * m, self.n))
+        self._terms = np.empty((m, 1 + N_SIDEBAND_HARMONICS))  # mesh sum, sideband levels
+        self._signal_moments = np.empty((m, 4))  # m2, m4 of the residual, of the difference
 
     def add(self, rev: Revolution) -> np.ndarray | None:
         """The health row [time, shaft, revolution, speed_rpm, indicators...] once ``tsa_revolutions`` are in,
         else None (None also for a degenerate TSA, counted in ``skipped``)."""
-        self._ring.append(rev.samples)
-        self._sum += rev.samples
-        if len(self._ring) > self.k:
-            self._sum -= self._ring.popleft()
-        if len(self._ring) < self.k:
-            return None
-        tsa = self._sum / self.k
-        values = self._indicators(tsa)
-        if values is None:
-            self.skipped += 1
-            return None
-        self.tsa = tsa
-        return np.concatenate([[rev.t_end, SHAFT_CODES[self.shaft], rev.index, rev.speed_rpm], values])
+        rows = self.add_many([rev])
+        return rows[0] if rows else None
 
-    def _indicators(self, tsa: np.ndarray) -> np.ndarray | None:
-        if not math.isfinite(float(tsa.sum())):  # a non-finite sample makes the sum non-finite
+    def add_many(self, revs: list[Revolution]) -> list[np.ndarray]:
+        """The health rows of consecutive revolutions (see :meth:`add`), in their order."""
+        m = 0  # TSAs to indicate
+        ends = []  # the revolution each of them ends with
+        self._reserve(len(revs))
+        for rev in revs:
+            full = self._filled == self.k
+            tsa_update(self._ring, self._slot, full, rev.samples, self._sum, self._tsas[m], self._moments[m])
+            self._slot = (self._slot + 1) % self.k
+            if not full:
+                self._filled += 1
+                if self._filled < self.k:
+                    continue
+            ends.append(rev)
+            m += 1
+        if not m:
+            return []
+        spectra = np.fft.rfft(self._tsas[:m], axis=1, out=self._spectra[:m])
+        batch_spectral_terms(spectra, self.n, self.teeth, self.sideband_orders, self._residual_mask,
+                             self._difference_mask, self._two_spectra, self._terms)
+        signals = np.fft.irfft(self._two_spectra[:2 * m], self.n, axis=1, out=self._two_signals[:2 * m])
+        batch_signal_moments(signals, self._signal_moments)
+        rows = []
+        for j, rev in enumerate(ends):
+            values = self._indicators(j)
+            if values is None:
+                self.skipped += 1
+                continue
+            self.tsa = self._tsas[j].copy()
+            rows.append(np.concatenate(((rev.t_end, SHAFT_CODES[self.shaft], rev.index, rev.speed_rpm), values)))
+        return rows
+
+    def _indicators(self, j: int) -> np.ndarray | None:
+        """The indicators of the j-th TSA of the batch (None where it is degenerate); NA4's running variance takes
+        only the TSAs that give a row, in their order."""
+        mean, m2, m4, ptp = self._moments[j]
+        mesh_sum = self._terms[j, 0]
+        if not (math.isfinite(mean) and m2 > 0 and mesh_sum > 0):  # non-finite samples, or no mesh to judge
             return None
-        out = self._values
-        mesh_sum = spectral_terms(np.fft.rfft(tsa, out=self._spectrum), self.n, self.teeth, self.sideband_orders,
-                                  self._residual_mask, self._difference_mask, self._two_spectra, out[5:])
-        if not mesh_sum > 0:  # a mesh harmonic absent: no mesh to judge
-            return None
-        mean, m2, m4, ptp = central_moments(tsa)
-        if not m2 > 0:
-            return None
-        signals = np.fft.irfft(self._two_spectra, self.n, axis=1, out=self._two_signals)  # residual, difference
-        _, r_var, r_m4, _ = central_moments(signals[0])
-        _, d_var, d_m4, _ = central_moments(signals[1])
+        r_var, r_m4, d_var, d_m4 = self._signal_moments[j]
         if not (r_var > 0 and d_var > 0):
             return None
         self._variance_sum += r_var
         self._variance_count += 1
         mean_var = self._variance_sum / self._variance_count
-        out[:5] = (math.sqrt(m2 + mean * mean), m4 / (m2 * m2), ptp / mesh_sum, d_m4 / (d_var * d_var),
-                   r_m4 / (mean_var * mean_var))  # rms, kurtosis, fm0, fm4, na4
-        return out.copy() if math.isfinite(float(out.sum())) else None
+        out = np.array((math.sqrt(m2 + mean * mean), m4 / (m2 * m2), ptp / mesh_sum, d_m4 / (d_var * d_var),
+                        r_m4 / (mean_var * mean_var), *self._terms[j, 1:]))  # rms, kurtosis, fm0, fm4, na4, sidebands
+        return out if math.isfinite(float(out.sum())) else None
+
+
+@njit(cache=True, error_model="numpy")
+def tsa_update(ring, slot, full, samples, total, tsa, moments):
+    """Put ``samples`` into row ``slot`` of the ``ring`` of the last k revolutions (taking out the one it replaces
+    from the running ``total`` when the ring is ``full``), ``tsa`` = total / k, and ``moments`` = the TSA's
+    central_moments (mean, m2, m4, peak-to-peak); one pass over the revolution instead of five.
+
+    A non-finite sample would stay in a running total after its revolution has left the ring, so a non-finite
+    TSA has its total summed afresh from the ring: finite again once that revolution is out."""
+    k, n = ring.shape
+    for i in range(n):
+        s = total[i] + samples[i]
+        if full:
+            s -= ring[slot, i]
+        total[i] = s
+        ring[slot, i] = samples[i]
+        tsa[i] = s / k
+    moments[0], moments[1], moments[2], moments[3] = central_moments(tsa)
+    if not math.isfinite(moments[0]):
+        for i in range(n):
+            s = 0.0
+            for r in range(k):  # the rows not filled yet are zeros
+                s += ring[r, i]
+            total[i] = s
+            tsa[i] = s / k
+        moments[0], moments[1], moments[2], moments[3] = central_moments(tsa)
+
+
+@njit(cache=True, error_model="numpy")
+def batch_spectral_terms(spectra, n, teeth, sideband_orders, residual_mask, difference_mask, two_spectra, terms):
+    """:func:`spectral_terms` of each row of ``spectra``: row j's residual and difference spectra into rows 2j and
+    2j + 1 of ``two_spectra``, its mesh sum and sideband levels into ``terms[j]``."""
+    for j in range(spectra.shape[0]):
+        terms[j, 0] = spectral_terms(spectra[j], n, teeth, sideband_orders, residual_mask, difference_mask,
+                                     two_spectra[2 * j:2 * j + 2], terms[j, 1:])
+
+
+@njit(cache=True, error_model="numpy")
+def batch_signal_moments(signals, moments):
+    """Per TSA j: (m2, m4) of its residual (row 2j of ``signals``) and of its difference signal (row 2j + 1)."""
+    for j in range(signals.shape[0] // 2):
+        _, moments[j, 0], moments[j, 1], _ = central_moments(signals[2 * j])
+        _, moments[j, 2], moments[j, 3], _ = central_moments(signals[2 * j + 1])
 
 
 @njit(cache=True, error_model="numpy")
@@ -530,12 +605,10 @@ class ConditionMonitor:
         out = []
         for shaft in SHAFTS:
             angle = columns[ANGLE_CHANNELS[shaft]] if self.settings.edge_timing == "encoder" else None
-            for rev in self.trackers[shaft].feed(time, signal, np.asarray(columns[TACHO_CHANNELS[shaft]], float),
-                                                 angle):
-                row = self.states[shaft].add(rev)
-                if row is not None:
-                    out.append(row)
-                    self._judge(shaft, row)
+            revs = self.trackers[shaft].feed(time, signal, np.asarray(columns[TACHO_CHANNELS[shaft]], float), angle)
+            for row in self.states[shaft].add_many(revs):
+                out.append(row)
+                self._judge(shaft, row)
         return out
 
     def _judge(self, shaft: str, row: np.ndarray) -> None:
@@ -558,6 +631,26 @@ class ConditionMonitor:
     @property
     def skipped(self) -> dict[str, int]:
         return {s: self.states[s].skipped for s in SHAFTS}
+
+
+def warm_up(teeth: tuple[int, int], settings: MonitorSettings | None = None) -> "ConditionMonitor":
+    """Run every compiled step of the chain once, on a throwaway monitor and a synthetic stream, so that the
+    first real message does not pay the compilation (or the cache load) of the numba functions: a live monitor
+    calls this before it subscribes. Returns the throwaway monitor (its rows show that each step ran)."""
+    settings = dataclasses.replace(settings or MonitorSettings(), tsa_revolutions=1, baseline_revolutions=2)
+    monitor = ConditionMonitor(teeth, settings)
+    rate_hz, speed_rpm = 25600.0, 6000.0
+    wheel_revolutions = 6  # from the third edge on, rows of both shafts, and a baseline learned
+    time = np.arange(int(wheel_revolutions * teeth[1] / teeth[0] * 60.0 / speed_rpm * rate_hz)) / rate_hz
+    angle = speed_rpm * math.pi / 30.0 * time
+    columns = {settings.channel: np.sin(teeth[0] * angle) + 0.5 * np.sin(2 * teeth[0] * angle)
+               + 0.25 * np.sin(3 * teeth[0] * angle) + 0.1 * np.sin(7.3 * angle)}
+    for shaft, ratio in zip(SHAFTS, (1.0, teeth[0] / teeth[1])):
+        shaft_angle = np.mod(ratio * angle, 2.0 * math.pi)
+        columns[TACHO_CHANNELS[shaft]] = np.where(shaft_angle < math.pi, 5.0, 0.0)
+        columns[ANGLE_CHANNELS[shaft]] = shaft_angle
+    monitor.feed(time, columns)
+    return monitor
 
 
 def contiguous_segments(time: np.ndarray) -> list[slice]:

@@ -21,7 +21,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 
 from ..analysis.condition import (ERROR_SIGMAS, INDICATORS, SHAFTS, WARN_SIGMAS, Baseline, ConditionMonitor,
-                                  MonitorSettings)
+                                  MonitorSettings, warm_up)
 from ..model.config import ConfigError
 from ..record import message_class
 from ..record.cdr import decode_table, float64_table_cdr, time_ns
@@ -125,6 +125,7 @@ def run_monitor(teeth, settings: MonitorSettings, baseline: Baseline | None = No
                           f"topics.yaml)")
     core = MonitorCore(teeth, settings, baseline)
     source = sensor_topic(topics, core.channels)
+    warm_up(core.monitor.teeth, settings)  # the numba functions loaded before the first message, not during it
     rclpy.init()
     node = rclpy.create_node("gearbox_monitor")
     pub_rows = node.create_publisher(message_class(health.msg_type), health.topic, qos_profile(health.qos))
