@@ -254,6 +254,34 @@ def test_order_map_out_through_a_file_is_a_recording_error_not_a_traceback(tmp_p
 # ------------------------------------------------------------------------------------------ against the node
 
 
+def test_the_live_benchs_hunting_cycle_repeats_without_a_seam_the_monitor_sees():
+    """bench --monitor streams one simulated hunting period over and over: the shafts' revolutions must run on
+    across the seam as they do within the cycle (every revolution's speed within a DAQ sample of the nominal),
+    and the revolution tracking must never restart."""
+    from gearbox_sim_node.cli.bench_monitor import hunting_cycle_rows
+    from gearbox_sim_node.model.config import load_config
+
+    speed = 8000.0
+    cycle, daq_hz = hunting_cycle_rows(load_config(), speed)
+    pinion_revolutions = TEETH[1] // math.gcd(*TEETH)
+    assert len(cycle) == round(pinion_revolutions * 60.0 / speed * daq_hz)
+    index = np.arange(3 * len(cycle))
+    rows = cycle[index % len(cycle)]
+    rows[:, 0] = cycle[0, 0] + index / daq_hz
+    core = MonitorCore(TEETH, cm.MonitorSettings())
+    for m in messages(rows, SENSORS.batch_samples):
+        core.take(m)
+    assert core.restarts == 0 and core.skipped_messages == 0
+    table = cm.condition_table(rows[:, 0], {c: rows[:, 1 + SENSORS.channels.index(c)]
+                                            for c in core.channels}, TEETH)
+    one_sample = speed / 60.0 / daq_hz  # a revolution's period to within one sample, relative
+    for shaft, nominal in (("pinion", speed), ("wheel", speed * TEETH[0] / TEETH[1])):
+        rpm = table[shaft][:, cm.HEALTH_COLUMNS.index("shaft_speed_rpm")]
+        assert len(rpm) > 2 * pinion_revolutions * (1.0 if shaft == "pinion" else TEETH[0] / TEETH[1]) - 10
+        assert np.allclose(rpm, nominal, rtol=1.01 * one_sample), shaft
+    assert core.rows["pinion"] == len(table["pinion"])  # the live core and the offline table: the same rows
+
+
 @pytest.mark.slow  # a node process and a monitor process
 def test_the_monitor_in_its_own_process_publishes_health_rows_from_the_node(tmp_path):
     from rosprobe import NodeProcess, RosProbe, fresh_domain, node_env

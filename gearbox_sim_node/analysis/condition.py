@@ -77,7 +77,7 @@ WARN_SIGMAS = 3.0
 ERROR_SIGMAS = 6.0
 INDICATORS = ("rms", "kurtosis", "fm0", "fm4", "na4", "sideband_1", "sideband_2", "sideband_3")
 HEALTH_COLUMNS = tuple(c.name for c in sg.HEALTH_COLUMNS)
-assert HEALTH_COLUMNS[-len(INDICATORS):] == INDICATORS
+assert HEALTH_COLUMNS[-len(INDICATORS):] == INDICATORS and len(HEALTH_COLUMNS) == 4 + len(INDICATORS)  # indicator_rows
 # The smallest spread a threshold is set with, as a fraction of the baseline mean: a noise-free baseline has no
 # spread at all, and mean + 3 x 0 would flag every rounding difference.
 MIN_RELATIVE_SIGMA = 1e-3
@@ -210,27 +210,66 @@ def tooth_window_energy(record: np.ndarray, teeth: int) -> np.ndarray:
 LAGRANGE_LOW = 2  # the interpolation's nodes: k - LAGRANGE_LOW .. k + LAGRANGE_LOW + 1 around an instant
 
 
+def _lagrange_power_coefficients() -> np.ndarray:
+    """(6, 6): row i, column a: the coefficient of mu^i in the Lagrange basis polynomial of node a, nodes
+    -2 .. 3, in exact rational arithmetic (then rounded once)."""
+    from fractions import Fraction
+
+    nodes = range(-LAGRANGE_LOW, LAGRANGE_LOW + 2)
+    out = np.zeros((len(nodes), len(nodes)))
+    for col, xa in enumerate(nodes):
+        poly = [Fraction(1)]  # coefficients in mu, lowest first
+        for xb in nodes:
+            if xb != xa:  # times (mu - xb) / (xa - xb)
+                padded = [Fraction(0), *poly, Fraction(0)]
+                poly = [(padded[i] - xb * padded[i + 1]) / (xa - xb) for i in range(len(poly) + 1)]
+        out[:, col] = [float(c) for c in poly]
+    return out
+
+
+LAGRANGE_POWER = _lagrange_power_coefficients()
+
+
 @njit(cache=True, error_model="numpy")
 def lagrange_resample(values, first_time, period, instants, out):
     """``out[j]``: ``values`` (samples at first_time + i period) at ``instants[j]``, 6-point Lagrange on the nodes
-    k-2 .. k+3 with k the sample at or before the instant (the end nodes where fewer lie on a side)."""
+    k-2 .. k+3 with k the sample at or before the instant (the end nodes where fewer lie on a side). The quintic
+    through those nodes is formed once per interval, in powers of the offset mu (``LAGRANGE_POWER``), and
+    evaluated by Horner's rule at each instant in it: resampling 192 samples a revolution to 2048 points puts
+    about 10 instants in each interval."""
     n = values.shape[0]
-    # the weight of node a is prod_{b != a} (mu - x_b) / prod_{b != a} (x_a - x_b), nodes x = -2 .. 3
-    inv_den = (-1.0 / 120.0, 1.0 / 24.0, -1.0 / 12.0, 1.0 / 12.0, -1.0 / 24.0, 1.0 / 120.0)
+    c = LAGRANGE_POWER
+    k_formed = -1
+    c0 = c1 = c2 = c3 = c4 = c5 = 0.0
     for j in range(instants.shape[0]):
         p = (instants[j] - first_time) / period
         k = int(math.floor(p))
         k = min(max(k, LAGRANGE_LOW), n - LAGRANGE_LOW - 2)
+        if k != k_formed:
+            v0, v1, v2, v3, v4, v5 = values[k - 2], values[k - 1], values[k], values[k + 1], values[k + 2], values[k + 3]
+            c0 = c[0, 0] * v0 + c[0, 1] * v1 + c[0, 2] * v2 + c[0, 3] * v3 + c[0, 4] * v4 + c[0, 5] * v5
+            c1 = c[1, 0] * v0 + c[1, 1] * v1 + c[1, 2] * v2 + c[1, 3] * v3 + c[1, 4] * v4 + c[1, 5] * v5
+            c2 = c[2, 0] * v0 + c[2, 1] * v1 + c[2, 2] * v2 + c[2, 3] * v3 + c[2, 4] * v4 + c[2, 5] * v5
+            c3 = c[3, 0] * v0 + c[3, 1] * v1 + c[3, 2] * v2 + c[3, 3] * v3 + c[3, 4] * v4 + c[3, 5] * v5
+            c4 = c[4, 0] * v0 + c[4, 1] * v1 + c[4, 2] * v2 + c[4, 3] * v3 + c[4, 4] * v4 + c[4, 5] * v5
+            c5 = c[5, 0] * v0 + c[5, 1] * v1 + c[5, 2] * v2 + c[5, 3] * v3 + c[5, 4] * v4 + c[5, 5] * v5
+            k_formed = k
         mu = p - k
-        f0, f1, f2, f3, f4, f5 = mu + 2.0, mu + 1.0, mu, mu - 1.0, mu - 2.0, mu - 3.0
-        left01 = f0 * f1
-        left012 = left01 * f2
-        right45 = f4 * f5
-        right345 = f3 * right45
-        v = values[k - 2:k + 4]
-        out[j] = (inv_den[0] * f1 * f2 * right345 * v[0] + inv_den[1] * f0 * f2 * right345 * v[1]
-                  + inv_den[2] * left01 * right345 * v[2] + inv_den[3] * left012 * right45 * v[3]
-                  + inv_den[4] * left012 * f3 * f5 * v[4] + inv_den[5] * left012 * f3 * f4 * v[5])
+        out[j] = c0 + mu * (c1 + mu * (c2 + mu * (c3 + mu * (c4 + mu * c5))))
+
+
+@njit(cache=True, error_model="numpy")
+def resample_revolutions(time, signal, period, triples, margin, out):
+    """``out[r]``: the revolution from edge ``triples[r, 1]`` to ``triples[r, 2]`` (``triples[r, 0]`` the edge before),
+    order-resampled from the uniformly sampled ``signal`` at ``time``: :func:`lagrange_resample` at
+    :func:`revolution_instants`, on the samples from ``margin`` before the opening edge to ``margin`` after the
+    closing one; one call for every revolution a block closes."""
+    n = out.shape[1]
+    for r in range(triples.shape[0]):
+        t_prev, t0, t1 = triples[r, 0], triples[r, 1], triples[r, 2]
+        lo = max(np.searchsorted(time, t0) - margin, 0)
+        hi = min(np.searchsorted(time, t1) + margin, time.shape[0])
+        lagrange_resample(signal[lo:hi], time[lo], period, revolution_instants(t_prev, t0, t1, n), out[r])
 
 
 @njit(cache=True, error_model="numpy")
@@ -304,27 +343,24 @@ class RevolutionTracker:
         self._signal = np.concatenate([self._signal, signal])
         if not self._sample_period and len(self._time) > 1:
             self._sample_period = float(self._time[1] - self._time[0])
-        out = []
+        triples = []  # (edge before, opening edge, closing edge) of each revolution to resample
         wait = self.MARGIN_SAMPLES * self._sample_period
         while len(self._edges) >= 2 and self._time[-1] >= self._edges[1] + wait:
             t0, t1 = self._edges[0], self._edges[1]
             if self._prev_edge is not None:  # the first revolution only gives the edge before the second
-                out.append(self._resample(t0, t1))
+                triples.append((self._prev_edge, t0, t1))
             self._prev_edge = t0
             self._edges.pop(0)
+        out = []
+        if triples:
+            samples = np.empty((len(triples), self.points_per_rev))
+            resample_revolutions(self._time, self._signal, self._sample_period, np.array(triples, dtype=float),
+                                 self.MARGIN_SAMPLES, samples)
+            for (_, t0, t1), row in zip(triples, samples):
+                out.append(Revolution(self.shaft, self.count, float(t0), float(t1), row))
+                self.count += 1
         self._trim()
         return out
-
-    def _resample(self, t0: float, t1: float) -> Revolution:
-        m = self.MARGIN_SAMPLES
-        lo = max(int(np.searchsorted(self._time, t0)) - m, 0)
-        hi = min(int(np.searchsorted(self._time, t1)) + m, len(self._time))
-        instants = revolution_instants(float(self._prev_edge), float(t0), float(t1), self.points_per_rev)
-        samples = np.empty(self.points_per_rev)
-        lagrange_resample(self._signal[lo:hi], float(self._time[lo]), self._sample_period, instants, samples)
-        rev = Revolution(self.shaft, self.count, t0, t1, samples)
-        self.count += 1
-        return rev
 
     def _trim(self) -> None:
         """Drop the samples before the open revolution's edge (less the spline's margin)."""
@@ -354,8 +390,7 @@ class IndicatorState:
         self._difference_mask = np.zeros(self.n // 2 + 1, dtype=np.bool_)
         self._difference_mask[regular_orders(self.n, self.teeth, settings.low_shaft_orders, sidebands=True)] = True
         self._reserve(1)
-        self._variance_sum = 0.0
-        self._variance_count = 0
+        self._variance = np.zeros(2)  # the sum and the count of the residual variances so far (NA4)
         self.skipped = 0
         self.tsa: np.ndarray | None = None  # the latest TSA that gave a row
 
@@ -401,32 +436,51 @@ class IndicatorState:
                              self._difference_mask, self._two_spectra, self._terms)
         signals = np.fft.irfft(self._two_spectra[:2 * m], self.n, axis=1, out=self._two_signals[:2 * m])
         batch_signal_moments(signals, self._signal_moments)
-        rows = []
-        for j, rev in enumerate(ends):
-            values = self._indicators(j)
-            if values is None:
-                self.skipped += 1
-                continue
-            self.tsa = self._tsas[j].copy()
-            rows.append(np.concatenate(((rev.t_end, SHAFT_CODES[self.shaft], rev.index, rev.speed_rpm), values)))
-        return rows
+        header = np.array([(rev.t_end, SHAFT_CODES[self.shaft], rev.index, rev.speed_rpm) for rev in ends])
+        valid = np.zeros(m, dtype=np.bool_)
+        table = np.empty((m, len(HEALTH_COLUMNS)))
+        indicator_rows(self._moments[:m], self._terms[:m], self._signal_moments[:m], self._variance, header, table,
+                       valid)
+        good = np.flatnonzero(valid)
+        self.skipped += m - len(good)
+        if len(good):
+            self.tsa = self._tsas[good[-1]].copy()
+        return list(table[good])
 
-    def _indicators(self, j: int) -> np.ndarray | None:
-        """The indicators of the j-th TSA of the batch (None where it is degenerate); NA4's running variance takes
-        only the TSAs that give a row, in their order."""
-        mean, m2, m4, ptp = self._moments[j]
-        mesh_sum = self._terms[j, 0]
+
+@njit(cache=True, error_model="numpy")
+def indicator_rows(moments, terms, signal_moments, variance, header, rows, valid):
+    """The health rows of a batch of TSAs: ``header[j]`` (time, shaft, revolution, speed) and the indicators from
+    the TSA's ``moments`` (mean, m2, m4, peak-to-peak), ``terms`` (mesh sum, sideband levels) and
+    ``signal_moments`` (m2, m4 of the residual and of the difference signal) into ``rows[j]``; ``valid[j]`` false
+    where the TSA is degenerate (not finite, no variance, no mesh, no residual or difference). ``variance``:
+    (sum, count) of the residual variances so far, NA4's running normalisation, carried from batch to batch;
+    every TSA that reaches it counts in it, in order."""
+    for j in range(moments.shape[0]):
+        valid[j] = False
+        mean, m2, m4, ptp = moments[j, 0], moments[j, 1], moments[j, 2], moments[j, 3]
+        mesh_sum = terms[j, 0]
         if not (math.isfinite(mean) and m2 > 0 and mesh_sum > 0):  # non-finite samples, or no mesh to judge
-            return None
-        r_var, r_m4, d_var, d_m4 = self._signal_moments[j]
+            continue
+        r_var, r_m4, d_var, d_m4 = signal_moments[j, 0], signal_moments[j, 1], signal_moments[j, 2], \
+            signal_moments[j, 3]
         if not (r_var > 0 and d_var > 0):
-            return None
-        self._variance_sum += r_var
-        self._variance_count += 1
-        mean_var = self._variance_sum / self._variance_count
-        out = np.array((math.sqrt(m2 + mean * mean), m4 / (m2 * m2), ptp / mesh_sum, d_m4 / (d_var * d_var),
-                        r_m4 / (mean_var * mean_var), *self._terms[j, 1:]))  # rms, kurtosis, fm0, fm4, na4, sidebands
-        return out if math.isfinite(float(out.sum())) else None
+            continue
+        variance[0] += r_var
+        variance[1] += 1.0
+        mean_var = variance[0] / variance[1]
+        row = rows[j]
+        row[0], row[1], row[2], row[3] = header[j, 0], header[j, 1], header[j, 2], header[j, 3]
+        row[4] = math.sqrt(m2 + mean * mean)  # rms
+        row[5] = m4 / (m2 * m2)  # kurtosis
+        row[6] = ptp / mesh_sum  # fm0
+        row[7] = d_m4 / (d_var * d_var)  # fm4
+        row[8] = r_m4 / (mean_var * mean_var)  # na4
+        total = row[4] + row[5] + row[6] + row[7] + row[8]
+        for h in range(N_SIDEBAND_HARMONICS):
+            row[9 + h] = terms[j, 1 + h]
+            total += row[9 + h]
+        valid[j] = math.isfinite(total)
 
 
 @njit(cache=True, error_model="numpy")
@@ -606,27 +660,32 @@ class ConditionMonitor:
         for shaft in SHAFTS:
             angle = columns[ANGLE_CHANNELS[shaft]] if self.settings.edge_timing == "encoder" else None
             revs = self.trackers[shaft].feed(time, signal, np.asarray(columns[TACHO_CHANNELS[shaft]], float), angle)
-            for row in self.states[shaft].add_many(revs):
-                out.append(row)
-                self._judge(shaft, row)
+            rows = self.states[shaft].add_many(revs)
+            if rows:
+                out += rows
+                self._judge(shaft, rows)
         return out
 
-    def _judge(self, shaft: str, row: np.ndarray) -> None:
+    def _judge(self, shaft: str, rows: list[np.ndarray]) -> None:
+        """Learn the baseline from the shaft's first rows; then the level of the latest row (the one reported)."""
         h = self.health[shaft]
-        h.row = row
+        h.row = rows[-1]
         if self.baseline is None or shaft not in self.baseline.mean:
-            rows = self._learning[shaft]
-            rows.append(row)
-            if len(rows) >= self.settings.baseline_revolutions:  # each shaft's own first M rows
-                learned = Baseline.from_rows({shaft: np.array(rows)})
-                if self.baseline is None:
-                    self.baseline = learned
-                else:
-                    self.baseline.include(learned)
-                h.learning = False
-            return
+            learning = self._learning[shaft]
+            need = self.settings.baseline_revolutions - len(learning)
+            learning += rows[:need]  # each shaft's own first M rows
+            if len(learning) < self.settings.baseline_revolutions:
+                return
+            learned = Baseline.from_rows({shaft: np.array(learning)})
+            if self.baseline is None:
+                self.baseline = learned
+            else:
+                self.baseline.include(learned)
+            h.learning = False
+            if len(rows) <= need:  # the latest row was one of the baseline's
+                return
         h.learning = False
-        h.level, h.beyond = self.baseline.level(shaft, row)
+        h.level, h.beyond = self.baseline.level(shaft, h.row)
 
     @property
     def skipped(self) -> dict[str, int]:

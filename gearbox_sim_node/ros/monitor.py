@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 from ..analysis.condition import (ERROR_SIGMAS, INDICATORS, SHAFTS, WARN_SIGMAS, Baseline, ConditionMonitor,
                                   MonitorSettings, warm_up)
@@ -34,6 +34,17 @@ LEVEL_NAMES = ("ok", "warn", "error")
 STATUS_MIN_PERIOD_S = 0.1  # wall time between two DiagnosticArrays at most every this often
 NO_PUBLISHER_WAIT_S = 3.0  # wall time for discovery before a missing sensors publisher is reported (once)
 HEALTH_COLUMNS = tuple(c.name for c in sg.HEALTH_COLUMNS)
+
+
+def message_executor():
+    """rclpy's EventsExecutor where this rclpy has it, else a SingleThreadedExecutor. At 20x real time the
+    monitor takes 400 sensor messages a second, and on this path the Python executor's wait-set rebuilding per
+    message costs as much as a revolution's indicators (docs/performance.md, the condition monitor)."""
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        return SingleThreadedExecutor()
+    return EventsExecutor()
 
 
 def sensor_topic(topics, channels) -> object:
@@ -151,12 +162,14 @@ def run_monitor(teeth, settings: MonitorSettings, baseline: Baseline | None = No
     node.create_subscription(message_class(source.msg_type), source.topic, on_sensors, qos, raw=True)
     log(f"gearbox-sim monitor: {settings.channel} and the tachometers from {source.topic}; health on "
         f"{health.topic} and {health_status.topic}")
+    executor = message_executor()
+    executor.add_node(node)
     try:
         start = time.monotonic()
         end = None if duration_s is None else start + duration_s
         publisher_checked = False
         while end is None or time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.05)
+            executor.spin_once(timeout_sec=0.05)
             if not publisher_checked and time.monotonic() - start >= NO_PUBLISHER_WAIT_S:
                 publisher_checked = True  # a node started later is still heard; this only says why nothing comes
                 if core.messages == 0 and node.count_publishers(source.topic) == 0:
@@ -166,6 +179,7 @@ def run_monitor(teeth, settings: MonitorSettings, baseline: Baseline | None = No
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        executor.remove_node(node)
         node.destroy_node()
         rclpy.try_shutdown()
     b = core.monitor.baseline
