@@ -3,6 +3,7 @@ known, the in-process studies against their recordings, a resumed calibration ag
 presets, and bad ranges."""
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -179,10 +180,18 @@ def test_grids_and_ranges():
     assert {p["mesh_damping_ratio"] for p in grid} >= {0.01, 0.1}
     assert {p["rayleigh_damping_ratio"] for p in grid} >= {0.005, 0.05}
     local = cal.refine_around(grid[0], grid)
-    assert all(1.0 <= p["input_torque"] <= 200.0 and 0.01 <= p["mesh_damping_ratio"] <= 0.1 for p in local)
+    assert all(0.1 <= p["input_torque"] <= 200.0 and 0.01 <= p["mesh_damping_ratio"] <= 0.1 for p in local)
+    # around the coarse grid's lowest torque the refinement steps below it (half a coarse step, in log), inside
+    # the accepted range
+    lowest = min(grid, key=lambda p: (p["input_torque"], p["mesh_damping_ratio"], p["rayleigh_damping_ratio"]))
+    below = sorted({p["input_torque"] for p in cal.refine_around(lowest, grid)})
+    assert below[0] == pytest.approx(1.0 / math.sqrt(torques[1] / torques[0]), rel=1e-3) and below[1] == 1.0
+    # a narrower span inside the accepted range, below the default one
+    assert sorted({p["input_torque"] for p in cal.coarse_grid(3, 1, 1, {"input_torque": (0.25, 1.0)})}) == \
+        [0.25, 0.5, 1.0]
 
 
-@pytest.mark.parametrize("ranges, fragment", [({"input_torque": (0.1, 10.0)}, r"accepted: within \[1, 200\]"),
+@pytest.mark.parametrize("ranges, fragment", [({"input_torque": (0.05, 10.0)}, r"accepted: within \[0\.1, 200\]"),
                                               ({"mesh_damping_ratio": (0.0, 0.5)}, r"within \[0\.01, 0\.1\]"),
                                               ({"rayleigh_damping_ratio": (0.01, 0.2)}, r"within \[0\.005, 0\.05\]")])
 def test_bad_ranges_are_refused_naming_the_accepted_range(ranges, fragment):

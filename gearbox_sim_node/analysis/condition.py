@@ -246,7 +246,8 @@ def lagrange_resample(values, first_time, period, instants, out):
         k = int(math.floor(p))
         k = min(max(k, LAGRANGE_LOW), n - LAGRANGE_LOW - 2)
         if k != k_formed:
-            v0, v1, v2, v3, v4, v5 = values[k - 2], values[k - 1], values[k], values[k + 1], values[k + 2], values[k + 3]
+            v0, v1, v2 = values[k - 2], values[k - 1], values[k]
+            v3, v4, v5 = values[k + 1], values[k + 2], values[k + 3]
             c0 = c[0, 0] * v0 + c[0, 1] * v1 + c[0, 2] * v2 + c[0, 3] * v3 + c[0, 4] * v4 + c[0, 5] * v5
             c1 = c[1, 0] * v0 + c[1, 1] * v1 + c[1, 2] * v2 + c[1, 3] * v3 + c[1, 4] * v4 + c[1, 5] * v5
             c2 = c[2, 0] * v0 + c[2, 1] * v1 + c[2, 2] * v2 + c[2, 3] * v3 + c[2, 4] * v4 + c[2, 5] * v5

@@ -20,7 +20,7 @@ def _range(text: str) -> tuple[float, float]:
 
 
 def add_arguments(p) -> None:
-    from ..studies.calibrate import COARSE_POINTS, FULL_BEST, OPEN_CHOICES, REFINE_BEST
+    from ..studies.calibrate import COARSE_POINTS, COARSE_RANGES, FULL_BEST, OPEN_CHOICES, REFINE_BEST
 
     p.add_argument("--config", type=Path, default=None, help="base model config YAML (default: msg_configs/paper.yaml)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
@@ -28,7 +28,8 @@ def add_arguments(p) -> None:
     for name, ((lo, hi), spacing) in OPEN_CHOICES.items():
         flag = name.replace("_", "-")
         p.add_argument(f"--{flag}-range", type=_range, default=None, metavar="LOW:HIGH",
-                       help=f"{name} range of the coarse grid ({spacing}; accepted within {lo:g}:{hi:g})")
+                       help=f"{name} range of the coarse grid ({spacing}; default {COARSE_RANGES[name][0]:g}:"
+                            f"{COARSE_RANGES[name][1]:g}; accepted within {lo:g}:{hi:g})")
     for flag, name in (("--torque-points", "input_torque"), ("--xi-points", "mesh_damping_ratio"),
                        ("--rayleigh-points", "rayleigh_damping_ratio")):
         p.add_argument(flag, type=int, default=COARSE_POINTS[name],

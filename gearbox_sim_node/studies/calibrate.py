@@ -42,10 +42,14 @@ from .sweep import (SWEEP_PARAMETERS, StopFlag, SweepInterrupted, run_in_process
 
 # open choice -> (accepted range, spacing of the coarse grid). Their config keys are SWEEP_PARAMETERS'.
 OPEN_CHOICES = {
-    "input_torque": ((1.0, 200.0), "log"),
+    "input_torque": ((0.1, 200.0), "log"),
     "mesh_damping_ratio": ((0.01, 0.10), "linear"),
     "rayleigh_damping_ratio": ((0.005, 0.05), "log"),
 }
+# The coarse grid's default span of each choice. The torque's accepted range reaches below it because the best
+# points of the 1-200 N m grid lay on its lower edge: the refinement around them may step below 1 N m.
+COARSE_RANGES = {"input_torque": (1.0, 200.0), "mesh_damping_ratio": (0.01, 0.10),
+                 "rayleigh_damping_ratio": (0.005, 0.05)}
 PRESCREEN_SPEEDS = 80
 PRESCREEN_SPEED_RANGE = (100.0, 8000.0)  # r/min, as the paper's speed figures
 SETTLE_PERIODS, RECORD_PERIODS = 300, 100
@@ -55,7 +59,7 @@ TOLERANCES = (SWEEP_REL_TOL, FINE_REL_TOL)
 
 def _axis(name: str, n: int, lo: float | None = None, hi: float | None = None) -> list[float]:
     (a, b), spacing = OPEN_CHOICES[name]
-    lo, hi = (a if lo is None else lo), (b if hi is None else hi)
+    lo, hi = (COARSE_RANGES[name][0] if lo is None else lo), (COARSE_RANGES[name][1] if hi is None else hi)
     if not (a <= lo <= hi <= b):
         raise ConfigError(f"calibrate {name}: got {lo:g}..{hi:g}; accepted: within [{a:g}, {b:g}]")
     if n < 1:
@@ -72,8 +76,8 @@ REFINE_BEST, FULL_BEST = 3, 6  # refine around this many best points; full studi
 
 def coarse_grid(n_torque: int = COARSE_POINTS["input_torque"], n_xi: int = COARSE_POINTS["mesh_damping_ratio"],
                 n_rayleigh: int = COARSE_POINTS["rayleigh_damping_ratio"], ranges: dict | None = None) -> list[dict]:
-    """The pre-screen's points: every combination of the three axes (``ranges``: {choice: (lo, hi)} to narrow
-    an axis inside its accepted range)."""
+    """The pre-screen's points: every combination of the three axes, each over ``COARSE_RANGES`` unless
+    ``ranges`` ({choice: (lo, hi)}) gives another span inside its accepted range (``OPEN_CHOICES``)."""
     ranges = ranges or {}
     axes = {"input_torque": _axis("input_torque", n_torque, *ranges.get("input_torque", (None, None))),
             "mesh_damping_ratio": _axis("mesh_damping_ratio", n_xi, *ranges.get("mesh_damping_ratio", (None, None))),
@@ -589,7 +593,9 @@ def write_report(cal: Calibration, path: Path, figdir: Path, workers: int, sched
          "recorded mesh periods per step) and the five parameter sweeps of Figures 12, 14, 16 and 18 on the "
          "paper's grids, at the node's default step, scored on every claim (the operating points of Figures 11, "
          "13, 15 and 17 read from the nearest step of the sweep of the same parameter).",
-         f"2. **Refinement**: a 3 × 3 × 3 grid at half the coarse spacing around the best pre-screened points "
+         f"2. **Refinement**: a 3 × 3 × 3 grid at half the coarse spacing around the best pre-screened points, "
+         f"inside the accepted ranges (input torque {OPEN_CHOICES['input_torque'][0][0]:g}–"
+         f"{OPEN_CHOICES['input_torque'][0][1]:g} N·m, so below the coarse grid's lowest torque too) "
          f"({len(cal.refined)} new points), pre-screened the same way.",
          f"3. **Full studies** of the {len(cal.full)} best pre-screened points: every study of `gearbox-sim "
          f"paper` ({'quick' if settings.quick else 'full'} grids) at its step "
