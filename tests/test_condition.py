@@ -248,8 +248,8 @@ def test_degenerate_revolutions_give_no_rows():
 
 def test_revolutions_indicated_together_equal_one_at_a_time_around_a_degenerate_one():
     """add_many stacks a block's TSAs into one FFT call; the rows, the skipped count and NA4's running variance
-    (which only the TSAs that give a row feed) must be those of one revolution at a time, also when a non-finite
-    revolution in the middle of the block spoils the TSAs that include it."""
+    (fed in order by every TSA with a residual and a difference signal) must be those of one revolution at a time,
+    also when a non-finite revolution in the middle of the block spoils the TSAs that include it."""
     z = TEETH[0]
     s = cm.MonitorSettings(tsa_revolutions=3)
     n = s.points_per_rev[0]

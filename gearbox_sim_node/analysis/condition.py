@@ -432,10 +432,11 @@ class IndicatorState:
             m += 1
         if not m:
             return []
-        spectra = np.fft.rfft(self._tsas[:m], axis=1, out=self._spectra[:m])
-        batch_spectral_terms(spectra, self.n, self.teeth, self.sideband_orders, self._residual_mask,
-                             self._difference_mask, self._two_spectra, self._terms)
-        signals = np.fft.irfft(self._two_spectra[:2 * m], self.n, axis=1, out=self._two_signals[:2 * m])
+        with np.errstate(invalid="ignore"):  # a non-finite TSA is stacked with the others, and gives no row
+            spectra = np.fft.rfft(self._tsas[:m], axis=1, out=self._spectra[:m])
+            batch_spectral_terms(spectra, self.n, self.teeth, self.sideband_orders, self._residual_mask,
+                                 self._difference_mask, self._two_spectra, self._terms)
+            signals = np.fft.irfft(self._two_spectra[:2 * m], self.n, axis=1, out=self._two_signals[:2 * m])
         batch_signal_moments(signals, self._signal_moments)
         header = np.array([(rev.t_end, SHAFT_CODES[self.shaft], rev.index, rev.speed_rpm) for rev in ends])
         valid = np.zeros(m, dtype=np.bool_)
@@ -488,7 +489,7 @@ def indicator_rows(moments, terms, signal_moments, variance, header, rows, valid
 def tsa_update(ring, slot, full, samples, total, tsa, moments):
     """Put ``samples`` into row ``slot`` of the ``ring`` of the last k revolutions (taking out the one it replaces
     from the running ``total`` when the ring is ``full``), ``tsa`` = total / k, and ``moments`` = the TSA's
-    central_moments (mean, m2, m4, peak-to-peak); one pass over the revolution instead of five.
+    central_moments (mean, m2, m4, peak-to-peak); one numba call where there were five NumPy passes.
 
     A non-finite sample would stay in a running total after its revolution has left the ring, so a non-finite
     TSA has its total summed afresh from the ring: finite again once that revolution is out."""

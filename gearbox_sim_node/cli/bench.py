@@ -47,8 +47,8 @@ def add_arguments(p) -> None:
     p.add_argument("--monitor", action="store_true",
                    help="the condition monitor's cost per pinion revolution and its real-time factor on simulated "
                         "gearbox/sensors messages at 1000, 3000, 6000 and 8000 r/min (target: 20x real time), then "
-                        "gearbox-sim monitor on a 20x real-time stream at 8000 r/min over DDS, then the node's "
-                        "pacing at real_time_factor 1 with gearbox-sim monitor subscribed")
+                        "gearbox-sim monitor on a 20x real-time stream at 6000 and 8000 r/min over DDS, then the "
+                        "node's pacing at real_time_factor 1 with gearbox-sim monitor subscribed")
     p.add_argument("--classification", type=str, default=None, metavar="SUBSTEPS",
                    help="how the step moves the classification: the calibration's three pre-screen speed sweeps at "
                         "each of these comma-separated solver.substeps, against 4x finer and against the same step "
@@ -69,11 +69,12 @@ def run(args) -> int:
         return _node(args)
     cfg = config(args)
     if args.monitor:
-        from .bench_monitor import LIVE_WALL_S, monitor_bench, monitor_live_stream, monitor_pacing
+        from .bench_monitor import LIVE_SPEEDS_RPM, LIVE_WALL_S, monitor_bench, monitor_live_stream, monitor_pacing
 
         log = None if args.json else print
+        live_s = LIVE_WALL_S / (2 if args.quick else 1)
         result = {"computation": monitor_bench(cfg, quick=args.quick, log=log),
-                  "live_stream": monitor_live_stream(cfg, wall_s=LIVE_WALL_S / (2 if args.quick else 1), log=log),
+                  "live_stream": [monitor_live_stream(cfg, speed, wall_s=live_s, log=log) for speed in LIVE_SPEEDS_RPM],
                   "node_pacing": monitor_pacing(wall_s=2.0 if args.quick else 4.0, log=log)}
         if args.json:
             print_json(result)

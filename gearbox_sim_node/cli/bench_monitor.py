@@ -10,8 +10,8 @@ revolution at the default gears).
 
 Then the live monitor on a 20x real-time stream (:func:`monitor_live_stream`): ``gearbox-sim monitor`` in its own
 process, pinned to the last core, subscribed to ``gearbox/sensors`` published over DDS (loopback) at 20 times the
-simulated rate from this process, pinned to the other cores: whether it takes every message and whether its
-health rows keep their delay behind the stream or fall further behind.
+simulated rate from this process, pinned to the other cores, at 6000 and at 8000 r/min: whether it takes every
+message and whether its health rows keep their delay behind the stream or fall further behind.
 
 Then the node itself at ``real_time_factor`` 1 with its sensors on and ``gearbox-sim monitor`` subscribed in
 another process (:func:`monitor_pacing`): whether it keeps pace, judged as ``bench --node`` judges it.
@@ -32,7 +32,7 @@ BENCH_SPEEDS_RPM = (1000.0, 3000.0, 6000.0, 8000.0)
 BENCH_PINION_REVOLUTIONS = 60  # simulated per speed (30 with --quick)
 TARGET_REAL_TIME_FACTOR = 20.0
 PACING_SPEEDS_RPM = (1000.0, 6000.0, 8000.0)
-LIVE_SPEED_RPM = 8000.0  # the fastest speed of the bench: the most revolutions per second to indicate
+LIVE_SPEEDS_RPM = (6000.0, 8000.0)  # the fastest of the bench: the most revolutions per second to indicate
 LIVE_WALL_S = 8.0  # of streaming at TARGET_REAL_TIME_FACTOR (4 with --quick)
 LIVE_LAG_GROWTH_S = 0.1  # a lag that grows by more than this from the stream's first to its last quarter: behind
 
@@ -94,8 +94,12 @@ def _start_monitor(cpu: int | None = None):
 
     err = tempfile.TemporaryFile(mode="w+")
     pin = None if cpu is None else (lambda: os.sched_setaffinity(0, {cpu}))
-    proc = subprocess.Popen([sys.executable, "-m", "gearbox_sim_node.cli", "monitor", "--json"],
-                            stdout=subprocess.PIPE, stderr=err, text=True, preexec_fn=pin)
+    try:
+        proc = subprocess.Popen([sys.executable, "-m", "gearbox_sim_node.cli", "monitor", "--json"],
+                                stdout=subprocess.PIPE, stderr=err, text=True, preexec_fn=pin)
+    except BaseException:
+        err.close()
+        raise
     return proc, err
 
 
@@ -106,22 +110,24 @@ def _stop_monitor(proc, err) -> tuple[dict, str | None]:
     import signal
     import subprocess
 
-    proc.send_signal(signal.SIGINT)
-    problem = None
     try:
-        text, _ = proc.communicate(timeout=30)
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
         try:
-            return json.loads(text), None
-        except ValueError:
-            problem = f"exit code {proc.returncode}, no JSON summary on stdout ({len(text)} characters)"
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait(5)
-        problem = "no exit within 30 s of SIGINT (killed)"
-    err.seek(0)
-    tail = " | ".join(line.strip() for line in err.read().splitlines()[-5:])
-    err.close()
-    return {}, f"{problem}; stderr: {tail}" if tail else problem
+            text, _ = proc.communicate(timeout=30)
+            try:
+                return json.loads(text), None
+            except ValueError:
+                problem = f"exit code {proc.returncode}, no JSON summary on stdout ({len(text)} characters)"
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate(timeout=5)
+            problem = "no exit within 30 s of SIGINT (killed)"
+        err.seek(0)
+        tail = " | ".join(line.strip() for line in err.read().splitlines()[-5:])
+        return {}, f"{problem}; stderr: {tail}" if tail else problem
+    finally:
+        err.close()
 
 
 def _cpu_seconds(pid: int) -> float | None:
@@ -160,7 +166,7 @@ def hunting_cycle_rows(cfg: dict, speed_rpm: float) -> tuple[np.ndarray, float]:
     return rows[:samples], rate_hz
 
 
-def monitor_live_stream(cfg: dict, speed_rpm: float = LIVE_SPEED_RPM, rate: float = TARGET_REAL_TIME_FACTOR,
+def monitor_live_stream(cfg: dict, speed_rpm: float = LIVE_SPEEDS_RPM[-1], rate: float = TARGET_REAL_TIME_FACTOR,
                         wall_s: float = LIVE_WALL_S, log=print) -> dict:
     """``gearbox-sim monitor`` (its own process, on the last core) fed ``gearbox/sensors`` at ``rate`` times real
     time for ``wall_s`` wall seconds over DDS on loopback, by this process (on the other cores): the messages
@@ -189,13 +195,13 @@ def monitor_live_stream(cfg: dict, speed_rpm: float = LIVE_SPEED_RPM, rate: floa
     cpus = sorted(os.sched_getaffinity(0))
     monitor_cpu = cpus[-1]
     own_cpus = set(cpus[:-1]) or {monitor_cpu}
-    monitor, monitor_err = _start_monitor(monitor_cpu)
     affinity = os.sched_getaffinity(0)
-    os.sched_setaffinity(0, own_cpus)
-    context = Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    monitor, monitor_err = _start_monitor(monitor_cpu)
     arrivals = []  # (wall arrival, stream time of the row's closing edge) per health row
+    context = Context()
     try:
+        os.sched_setaffinity(0, own_cpus)  # this thread: the publisher's and (created after it) DDS's
+        rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
         node = rclpy.create_node("gearbox_bench_stream", context=context)
         pub = node.create_publisher(message_class(spec.msg_type), spec.topic, qos_profile(spec.qos))
 
@@ -209,14 +215,14 @@ def monitor_live_stream(cfg: dict, speed_rpm: float = LIVE_SPEED_RPM, rate: floa
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         end = time.monotonic() + 60.0  # the monitor's start-up (imports, numba cache, warm-up) and discovery
-        while time.monotonic() < end and not (pub.get_subscription_count() > 0
-                                              and node.count_publishers(health.topic) > 0):
+        while time.monotonic() < end and monitor.poll() is None and not (
+                pub.get_subscription_count() > 0 and node.count_publishers(health.topic) > 0):
             executor.spin_once(timeout_sec=0.05)
         subscribed = pub.get_subscription_count() > 0
         t_first = float(cycle[0, 0])
         w0 = time.monotonic() + 0.1
         cpu0 = _cpu_seconds(monitor.pid)
-        for i in range(count):
+        for i in range(count if subscribed else 0):  # (nothing to stream to a monitor that never came)
             due = w0 + i * interval_s
             while (delay := due - time.monotonic()) > 0:
                 executor.spin_once(timeout_sec=delay)
@@ -242,7 +248,8 @@ def monitor_live_stream(cfg: dict, speed_rpm: float = LIVE_SPEED_RPM, rate: floa
            "monitor_cpu": monitor_cpu, "publisher_cpus": sorted(own_cpus), "subscribed": subscribed,
            "messages_published": count, "messages_taken": taken, "health_rows": summary.get("health_rows"),
            "monitor_error": monitor_error, "stream_wall_s": stream_end - w0,
-           "monitor_busy_fraction": None if cpu0 is None or cpu1 is None else (cpu1 - cpu0) / (stream_end - w0),
+           "monitor_busy_fraction": None if cpu0 is None or cpu1 is None or not subscribed
+           else (cpu1 - cpu0) / (stream_end - w0),
            "lag_median_s": float(np.median(lag)) if len(lag) else None, "lag_max_s": float(lag.max()) if len(lag)
            else None, "lag_first_quarter_s": first, "lag_last_quarter_s": last}
     row["keeps_up"] = bool(subscribed and taken == count and len(lag) and last <= first + LIVE_LAG_GROWTH_S)

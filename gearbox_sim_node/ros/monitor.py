@@ -32,6 +32,9 @@ from .node import qos_profile
 
 LEVEL_NAMES = ("ok", "warn", "error")
 STATUS_MIN_PERIOD_S = 0.1  # wall time between two DiagnosticArrays at most every this often
+# Health rows wait at most this wall time to go out together: at 1x real time a sensor message comes every 50 ms
+# and each brings its rows at once; at 20x, 400 messages a second would otherwise mean 400 small publications.
+ROWS_MIN_PERIOD_S = 0.05
 NO_PUBLISHER_WAIT_S = 3.0  # wall time for discovery before a missing sensors publisher is reported (once)
 HEALTH_COLUMNS = tuple(c.name for c in sg.HEALTH_COLUMNS)
 
@@ -142,8 +145,18 @@ def run_monitor(teeth, settings: MonitorSettings, baseline: Baseline | None = No
     pub_rows = node.create_publisher(message_class(health.msg_type), health.topic, qos_profile(health.qos))
     pub_status = node.create_publisher(message_class(health_status.msg_type), health_status.topic,
                                        qos_profile(health_status.qos))
-    last_status = [0.0]
+    last_status, last_rows = [0.0], [0.0]
+    pending: list[np.ndarray] = []  # health rows not yet published
     warned = [""]
+
+    def publish_pending(now: float) -> None:
+        last_rows[0] = now
+        rows = np.concatenate(pending)
+        pending.clear()
+        pub_rows.publish(float64_table_cdr(rows, "revolutions", HEALTH_COLUMNS))
+        if now - last_status[0] >= STATUS_MIN_PERIOD_S:
+            last_status[0] = now
+            pub_status.publish(status_message(time_ns(float(rows[-1, 0])), core.status_entries()))
 
     def on_sensors(data) -> None:
         rows = core.take(bytes(data))
@@ -152,11 +165,10 @@ def run_monitor(teeth, settings: MonitorSettings, baseline: Baseline | None = No
             node.get_logger().warning(core.last_warning)
         if rows is None:
             return
-        pub_rows.publish(float64_table_cdr(rows, "revolutions", HEALTH_COLUMNS))
+        pending.append(rows)
         now = time.monotonic()
-        if now - last_status[0] >= STATUS_MIN_PERIOD_S:
-            last_status[0] = now
-            pub_status.publish(status_message(time_ns(float(rows[-1, 0])), core.status_entries()))
+        if now - last_rows[0] >= ROWS_MIN_PERIOD_S:
+            publish_pending(now)
 
     qos = qos_profile(dataclasses.replace(source.qos, depth=max(100, source.qos.depth)))  # room for bursts
     node.create_subscription(message_class(source.msg_type), source.topic, on_sensors, qos, raw=True)
@@ -169,7 +181,9 @@ def run_monitor(teeth, settings: MonitorSettings, baseline: Baseline | None = No
         end = None if duration_s is None else start + duration_s
         publisher_checked = False
         while end is None or time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
+            executor.spin_once(timeout_sec=ROWS_MIN_PERIOD_S)
+            if pending and time.monotonic() - last_rows[0] >= ROWS_MIN_PERIOD_S:  # the stream paused or ended
+                publish_pending(time.monotonic())
             if not publisher_checked and time.monotonic() - start >= NO_PUBLISHER_WAIT_S:
                 publisher_checked = True  # a node started later is still heard; this only says why nothing comes
                 if core.messages == 0 and node.count_publishers(source.topic) == 0:
@@ -179,7 +193,10 @@ def run_monitor(teeth, settings: MonitorSettings, baseline: Baseline | None = No
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if pending and rclpy.ok():
+            publish_pending(time.monotonic())  # the last rows (after SIGINT the context may be gone already)
         executor.remove_node(node)
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     b = core.monitor.baseline
