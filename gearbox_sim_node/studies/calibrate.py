@@ -488,8 +488,12 @@ def calibrate(store_path: Path, *, grid: list[dict] | None = None, refine_best: 
         {t.id for t in full_tasks([s.point for s in full], settings)}
     tasks_s = {}
     for i in ours & set(store.done):  # this calibration's tasks only, whenever they ran
-        stage = json.loads(i)[0]
-        tasks_s[stage] = tasks_s.get(stage, 0.0) + store.done[i].get("wall_s", 0.0)
+        parts = json.loads(i)
+        stage, study = parts[0], parts[2]
+        seconds = store.done[i].get("wall_s", 0.0)
+        tasks_s[stage] = tasks_s.get(stage, 0.0) + seconds
+        if stage == "prescreen" and study in paper.SPEED_SWEEPS:
+            tasks_s["prescreen_speed_sweeps"] = tasks_s.get("prescreen_speed_sweeps", 0.0) + seconds
     return Calibration(grid, refined, scored, full, wall, tasks_s, ok, sens, check)
 
 
@@ -605,7 +609,11 @@ def write_report(cal: Calibration, path: Path, figdir: Path, workers: int, sched
          f"parameter sweeps) took {cal.tasks_s.get('prescreen', 0.0):.0f} task-seconds, "
          f"{cal.tasks_s.get('prescreen', 0.0) / max(n_pre, 1):.1f} per point, so "
          f"{60 * n_pre * workers / max(cal.tasks_s.get('prescreen', 0.0), 1e-9):.1f} points per minute on {workers} "
-         f"{scheduler} with the cores to themselves; the full studies "
+         f"{scheduler} with the cores to themselves. The three speed sweeps alone (3 cases × "
+         f"{settings.prescreen_speeds} speeds, {settings.settle_periods} + {settings.record_periods} periods) took "
+         f"{cal.tasks_s.get('prescreen_speed_sweeps', 0.0) / max(n_pre, 1):.1f} task-seconds per point: 100 "
+         f"points in {100 * cal.tasks_s.get('prescreen_speed_sweeps', 0.0) / max(n_pre, 1) / workers / 60:.1f} "
+         f"minutes on {workers} {scheduler}. The full studies "
          f"{cal.tasks_s.get('full', 0.0):.0f} task-seconds for {len(cal.full)} points (a task's seconds are "
          "measured where it ran, with whatever else that machine was doing).", "",
          f"![pre-screen heat maps]({rel(heat)})", ""]
