@@ -216,6 +216,25 @@ def test_a_second_node_of_the_same_name_warns_naming_the_namespace(tmp_path):
 # --------------------------------------------------------------------------------------------- the soak bench
 
 
+def test_the_soak_bench_keeps_the_open_part_when_the_previous_one_was_written_last(tmp_path):
+    """The node opens part N + 1 before it writes part N's footer, so part N can carry the later mtime; the soak
+    bench must still delete part N (its size final) and keep part N + 1, the one being written."""
+    from gearbox_sim_node.cli.bench_soak import _note_files
+
+    first, second = tmp_path / "run.mcap", tmp_path / "run_part2.mcap"
+    second.write_bytes(b"x" * 10)
+    first.write_bytes(b"y" * 1000)
+    os.utime(second, ns=(1_000_000_000, 1_000_000_000))
+    os.utime(first, ns=(2_000_000_000, 2_000_000_000))  # the footer, written after part 2 was opened
+    sizes: dict[str, int] = {}
+    _note_files(tmp_path, sizes, keep_files=False)
+    assert sizes == {"run.mcap": 1000, "run_part2.mcap": 10}
+    assert not first.exists() and second.exists()
+    (tmp_path / "run_part10.mcap").write_bytes(b"z")  # numbers, not names: part 10 after part 2
+    _note_files(tmp_path, sizes, keep_files=False)
+    assert not second.exists() and (tmp_path / "run_part10.mcap").exists()
+
+
 def test_the_soak_bench_runs_the_node_and_splits_its_recording(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "gearbox_sim_node.cli", "bench", "--soak", "0.4",
                            "--max-bag-size-mb", "20", "--json"], capture_output=True, text=True,

@@ -97,10 +97,18 @@ def soak(minutes: float, max_bag_size_mb: float, log=print, keep_files: bool = F
             "samples": [[round(a, 1), round(b, 2)] for a, b in samples]}
 
 
+def _part_number(path: Path) -> int:
+    """N of ``<stem>_partN.mcap``, 1 for the first part ``<stem>.mcap``."""
+    head, sep, tail = path.stem.rpartition("_part")
+    return int(tail) if sep and head and tail.isdigit() else 1
+
+
 def _note_files(bag_dir: Path, sizes: dict[str, int], keep_files: bool) -> None:
-    """Note each file in ``bag_dir`` and its size; unless ``keep_files``, delete all but the newest (the open
-    one), whose size is then final."""
-    files = sorted(bag_dir.glob("*.mcap"), key=lambda p: p.stat().st_mtime_ns) if bag_dir.is_dir() else []
+    """Note each file in ``bag_dir`` and its size; unless ``keep_files``, delete all but the last part (the open
+    one), the others' sizes then final. The last part by its number, not by the time of the last write: the node
+    opens the next part before it closes the previous one, whose footer is then written later."""
+    files = sorted(bag_dir.glob("*.mcap"), key=lambda p: (_part_number(p), p.stat().st_mtime_ns)) \
+        if bag_dir.is_dir() else []
     for p in files:
         sizes[p.name] = p.stat().st_size
     if not keep_files:
