@@ -390,6 +390,7 @@ class IndicatorState:
         self._residual_mask[regular_orders(self.n, self.teeth, settings.low_shaft_orders)] = True
         self._difference_mask = np.zeros(self.n // 2 + 1, dtype=np.bool_)
         self._difference_mask[regular_orders(self.n, self.teeth, settings.low_shaft_orders, sidebands=True)] = True
+        self._capacity = 0  # revolutions the work arrays hold
         self._reserve(1)
         self._variance = np.zeros(2)  # the sum and the count of the residual variances so far (NA4)
         self.skipped = 0
@@ -397,7 +398,7 @@ class IndicatorState:
 
     def _reserve(self, m: int) -> None:
         """Work arrays for ``m`` revolutions at once (kept, grown when a block closes more)."""
-        if getattr(self, "_capacity", 0) >= m:
+        if self._capacity >= m:
             return
         self._capacity = m
         nb = self.n // 2 + 1
@@ -489,7 +490,7 @@ def indicator_rows(moments, terms, signal_moments, variance, header, rows, valid
 def tsa_update(ring, slot, full, samples, total, tsa, moments):
     """Put ``samples`` into row ``slot`` of the ``ring`` of the last k revolutions (taking out the one it replaces
     from the running ``total`` when the ring is ``full``), ``tsa`` = total / k, and ``moments`` = the TSA's
-    central_moments (mean, m2, m4, peak-to-peak); one numba call where there were five NumPy passes.
+    central_moments (mean, m2, m4, peak-to-peak), in one pass over the revolution and the moments' two.
 
     A non-finite sample would stay in a running total after its revolution has left the ring, so a non-finite
     TSA has its total summed afresh from the ring: finite again once that revolution is out."""

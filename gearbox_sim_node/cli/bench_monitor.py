@@ -37,9 +37,9 @@ LIVE_WALL_S = 8.0  # of streaming at TARGET_REAL_TIME_FACTOR (4 with --quick)
 LIVE_LAG_GROWTH_S = 0.1  # a lag that grows by more than this from the stream's first to its last quarter: behind
 
 
-def sensor_messages(cfg: dict, speed_rpm: float, revolutions: float) -> tuple[list[bytes], float]:
-    """The serialized gearbox/sensors messages of ``revolutions`` pinion revolutions at ``speed_rpm`` (after one
-    revolution of settling), and the simulated seconds they span."""
+def sensor_rows(cfg: dict, speed_rpm: float, duration_s: float) -> np.ndarray:
+    """The gearbox/sensors rows (time first, then the topic map's channels) of ``duration_s`` simulated seconds at
+    ``speed_rpm`` with the sensors on, after one revolution of settling."""
     from ..model.config import apply_overrides, validate
     from ..solver.stream import make_simulator
 
@@ -47,12 +47,20 @@ def sensor_messages(cfg: dict, speed_rpm: float, revolutions: float) -> tuple[li
     spec = load_topics().one("sensors")
     sim = make_simulator(cfg, speed_rpm=speed_rpm)
     sim.run_for(60.0 / speed_rpm)
-    chunk = sim.run_for(revolutions * 60.0 / speed_rpm)
+    chunk = sim.run_for(duration_s)
     rows = np.column_stack([chunk.sensor_time, chunk.sensor_data[:, [sg.SENSOR_CHANNEL_INDEX[c]
                                                                      for c in spec.channels]]])
+    return rows
+
+
+def sensor_messages(cfg: dict, speed_rpm: float, revolutions: float) -> tuple[list[bytes], float]:
+    """The serialized gearbox/sensors messages of ``revolutions`` pinion revolutions at ``speed_rpm`` (after one
+    revolution of settling), and the simulated seconds they span."""
+    rows = sensor_rows(cfg, speed_rpm, revolutions * 60.0 / speed_rpm)
+    spec = load_topics().one("sensors")
     b = spec.batch_samples
     messages = [float64_table_cdr(rows[i:i + b], "samples", spec.column_names) for i in range(0, len(rows), b)]
-    return messages, float(chunk.sensor_time[-1] - chunk.sensor_time[0])
+    return messages, float(rows[-1, 0] - rows[0, 0])
 
 
 def monitor_bench(cfg: dict, speeds=BENCH_SPEEDS_RPM, quick: bool = False, log=print) -> list[dict]:
@@ -150,19 +158,10 @@ def hunting_cycle_rows(cfg: dict, speed_rpm: float) -> tuple[np.ndarray, float]:
     length needs only one cycle simulated."""
     import math
 
-    from ..model.config import apply_overrides, validate
-    from ..solver.stream import make_simulator
-
-    cfg = validate(apply_overrides(cfg, {"sensors.enabled": True}))
-    spec = load_topics().one("sensors")
     zp, zw = cfg["gears"]["pinion_teeth"], cfg["gears"]["wheel_teeth"]
     rate_hz = float(cfg["sensors"]["daq_rate_hz"])
     samples = round(zw // math.gcd(zp, zw) * 60.0 / speed_rpm * rate_hz)
-    sim = make_simulator(cfg, speed_rpm=speed_rpm)
-    sim.run_for(60.0 / speed_rpm)
-    chunk = sim.run_for((samples + 2) / rate_hz)
-    rows = np.column_stack([chunk.sensor_time, chunk.sensor_data[:, [sg.SENSOR_CHANNEL_INDEX[c]
-                                                                     for c in spec.channels]]])
+    rows = sensor_rows(cfg, speed_rpm, (samples + 2) / rate_hz)
     return rows[:samples], rate_hz
 
 

@@ -46,10 +46,10 @@ OPEN_CHOICES = {
     "mesh_damping_ratio": ((0.01, 0.10), "linear"),
     "rayleigh_damping_ratio": ((0.005, 0.05), "log"),
 }
-# The coarse grid's default span of each choice. The torque's accepted range reaches below it because the best
-# points of the 1-200 N m grid lay on its lower edge: the refinement around them may step below 1 N m.
-COARSE_RANGES = {"input_torque": (1.0, 200.0), "mesh_damping_ratio": (0.01, 0.10),
-                 "rayleigh_damping_ratio": (0.005, 0.05)}
+# The coarse grid's default span of each choice: its accepted range, but for the torque, whose accepted range
+# reaches below 1 N m because the best points of the 1-200 N m grid lay on its lower edge: the refinement around
+# them may step below it.
+COARSE_RANGES = {name: bounds for name, (bounds, _) in OPEN_CHOICES.items()} | {"input_torque": (1.0, 200.0)}
 PRESCREEN_SPEEDS = 80
 PRESCREEN_SPEED_RANGE = (100.0, 8000.0)  # r/min, as the paper's speed figures
 SETTLE_PERIODS, RECORD_PERIODS = 300, 100
@@ -580,6 +580,7 @@ def write_report(cal: Calibration, path: Path, figdir: Path, workers: int, sched
     rel = lambda p: Path(p).resolve().relative_to(path.parent.resolve()).as_posix()  # noqa: E731
     heat = plot_heatmaps(cal, figdir / "heatmap_prescreen.png")
     n_pre = len(cal.coarse) + len(cal.refined)
+    speed_sweeps_s = cal.tasks_s.get("prescreen_speed_sweeps", 0.0) / max(n_pre, 1)  # per pre-screened point
     L = ["# Calibrating what the paper leaves open", "",
          "Written by `gearbox-sim calibrate` (do not edit by hand; rerun it). The paper gives neither the load "
          "torque nor the mesh or structural damping; this search scores points of those three choices against "
@@ -611,8 +612,7 @@ def write_report(cal: Calibration, path: Path, figdir: Path, workers: int, sched
          f"{60 * n_pre * workers / max(cal.tasks_s.get('prescreen', 0.0), 1e-9):.1f} points per minute on {workers} "
          f"{scheduler} with the cores to themselves. The three speed sweeps alone (3 cases × "
          f"{settings.prescreen_speeds} speeds, {settings.settle_periods} + {settings.record_periods} periods) took "
-         f"{cal.tasks_s.get('prescreen_speed_sweeps', 0.0) / max(n_pre, 1):.1f} task-seconds per point: 100 "
-         f"points in {100 * cal.tasks_s.get('prescreen_speed_sweeps', 0.0) / max(n_pre, 1) / workers / 60:.1f} "
+         f"{speed_sweeps_s:.1f} task-seconds per point: 100 points in {100 * speed_sweeps_s / workers / 60:.1f} "
          f"minutes on {workers} {scheduler}. The full studies "
          f"{cal.tasks_s.get('full', 0.0):.0f} task-seconds for {len(cal.full)} points (a task's seconds are "
          "measured where it ran, with whatever else that machine was doing).", "",
