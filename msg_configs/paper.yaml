@@ -45,7 +45,7 @@ shafts:                         # paper Table 2, two identical shafts
   density: 7850.0
   poisson_ratio: 0.3            # the paper prints 0.03, a typo for steel
   elements: 20                  # per shaft: "40 shaft units" in all; gear at mid-span, bearings at both ends
-  rayleigh_damping_ratio: 0.008891  # not given: alpha, beta for this ratio at the first two flexible modes;
+  rayleigh_damping_ratio: 0.02811  # not given: alpha, beta for this ratio at the first two flexible modes;
                                 # calibrated (see load.input_torque)
 
 bearings:                       # paper Table 3, four identical bearings
@@ -59,14 +59,12 @@ bearings:                       # paper Table 3, four identical bearings
   axial_stiffness_scale: 1.0    # r of section 4.4 on k_zz
 
 load:
-  input_torque: 10.15           # not given: N m on the pinion; the wheel carries the matching load torque.
+  input_torque: 1.392           # not given: N m on the pinion; the wheel carries the matching load torque.
                                 # Calibrated with mesh.damping_ratio and shafts.rayleigh_damping_ratio by
-                                # gearbox-sim calibrate: the best of 171 pre-screened and 6 fully studied
-                                # points, 12 of the paper's 24 claims agreed on the solver before the static
-                                # correction, 11 on the current one. The search on the current solver
-                                # (docs/paper_calibration.md) ranks 1.392 N m, xi 0.055, Rayleigh 0.02811
-                                # first, 13 of 24; the default has not moved to it yet.
-                                # The former 100 N m point is msg_configs/paper_100Nm.yaml.
+                                # gearbox-sim calibrate (docs/paper_calibration.md): the best of 168 pre-screened
+                                # and 6 fully studied points, 13 of the paper's 24 claims agreed.
+                                # The former defaults: msg_configs/paper_10Nm.yaml (10.15 N m, 11 of 24) and
+                                # msg_configs/paper_100Nm.yaml (100 N m, 9 of 24).
   speed_rpm: 4000.0             # pinion speed of a single run
   max_speed_rpm: 10000.0        # commands above this are refused
 

@@ -4,6 +4,7 @@ presets, and bad ranges."""
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -199,18 +200,33 @@ def test_bad_ranges_are_refused_naming_the_accepted_range(ranges, fragment):
         cal.coarse_grid(ranges=ranges)
 
 
-def test_the_presets_load():
+@pytest.mark.parametrize("preset, torque, xi, rayleigh", [("paper_100Nm.yaml", 100.0, 0.07, 0.02),
+                                                         ("paper_10Nm.yaml", 10.15, 0.055, 0.008891)])
+def test_the_presets_load(preset, torque, xi, rayleigh):
     calibrated = load_config(CONFIGS / "paper.yaml")
-    heavy = load_config(CONFIGS / "paper_100Nm.yaml")
-    assert heavy["load"]["input_torque"] == 100.0
-    assert heavy["mesh"]["damping_ratio"] == 0.07 and heavy["shafts"]["rayleigh_damping_ratio"] == 0.02
-    assert calibrated["load"]["input_torque"] != heavy["load"]["input_torque"]
-    # apart from the calibrated choices the two files hold the same model
+    former = load_config(CONFIGS / preset)
+    assert former["load"]["input_torque"] == torque
+    assert former["mesh"]["damping_ratio"] == xi and former["shafts"]["rayleigh_damping_ratio"] == rayleigh
+    assert calibrated["load"]["input_torque"] != former["load"]["input_torque"]
+    # apart from the calibrated choices the files hold the same model
     from gearbox_sim_node.model.config import flatten
 
-    a, b = flatten(calibrated), flatten(heavy)
+    a, b = flatten(calibrated), flatten(former)
     differ = {k for k in a if a[k] != b[k]}
     assert differ <= {"load.input_torque", "mesh.damping_ratio", "shafts.rayleigh_damping_ratio"}
+
+
+def test_the_default_is_the_calibration_reports_best_point():
+    """msg_configs/paper.yaml holds the point docs/paper_calibration.md ranks first (its table rounds to 4 digits)."""
+    report = (CONFIGS.parent / "docs" / "paper_calibration.md").read_text()
+    best = re.search(r"^\| 1 \| ([0-9.e+-]+) \| ([0-9.e+-]+) \| ([0-9.e+-]+) \| (\d+) ", report, re.M)
+    assert best, "no rank-1 row in docs/paper_calibration.md"
+    cfg = load_config(CONFIGS / "paper.yaml")
+    assert cfg["load"]["input_torque"] == pytest.approx(float(best[1]), rel=1e-3)
+    assert cfg["mesh"]["damping_ratio"] == pytest.approx(float(best[2]), rel=1e-3)
+    assert cfg["shafts"]["rayleigh_damping_ratio"] == pytest.approx(float(best[3]), rel=1e-3)
+    # and the comment quotes the score the report gives it
+    assert f"{best[4]} of the paper's 24 claims" in (CONFIGS / "paper.yaml").read_text()
 
 
 TINY = cal.Settings(settle_periods=20, record_periods=12, prescreen_speeds=6, quick=True)

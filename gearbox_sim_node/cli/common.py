@@ -12,8 +12,8 @@ from ..model.config import ConfigError, load_config
 from .broken_pipe import stdout_is_broken
 
 
-def add_config_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--config", type=Path, default=None, help="model config YAML (default: msg_configs/paper.yaml)")
+def add_config_args(p: argparse.ArgumentParser, default_config: str = "msg_configs/paper.yaml") -> None:
+    p.add_argument("--config", type=Path, default=None, help=f"model config YAML (default: {default_config})")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one parameter, e.g. --set mesh.half_backlash=4e-6 (repeatable)")
 

@@ -30,8 +30,12 @@ import numpy as np
 
 from .. import signals as sg
 from ..analysis import condition as cm
-from ..model.config import apply_overrides, validate
+from ..model.config import PACKAGE_DIR, apply_overrides, validate
 
+# The study's model: the paper's at 10.15 N m (msg_configs/paper_10Nm.yaml), not the calibrated default. A
+# monitored gearbox runs under load; at the default's 1.4 N m the teeth rattle at every speed from 150 r/min and
+# the coupled case is chaotic at 1000 r/min, where no synchronous average converges (docs/condition_monitoring.md).
+STUDY_CONFIG_PATH = PACKAGE_DIR / "msg_configs" / "paper_10Nm.yaml"
 SPEEDS_RPM = (1000.0, 3000.0, 6000.0)
 SEVERITIES = (0.1, 0.2, 0.4)
 CRACK_TOOTH = 0
@@ -460,7 +464,7 @@ def _fmt_rev(v) -> str:
     return "—" if v is None else f"{v:.1f}"
 
 
-def write_report(path: Path, figures: Path, results: dict, cfg: dict, command: str) -> None:
+def write_report(path: Path, figures: Path, results: dict, cfg: dict, command: str, config_label: str) -> None:
     """docs/condition_monitoring.md from the results (numbers and verdicts computed, not written by hand)."""
     rel = figures.name if figures.parent == path.parent else str(figures)
     rs = results["speeds"]
@@ -479,10 +483,16 @@ def write_report(path: Path, figures: Path, results: dict, cfg: dict, command: s
         "",
         "## Set-up",
         "",
-        f"* Model: `msg_configs/paper.yaml` as shipped (coupled case, input torque "
+        f"* Model: `{config_label}` (coupled case, input torque "
         f"{cfg['load']['input_torque']:g} N·m), sensors on (`sensors.enabled: true`, DAQ "
         f"{cfg['sensors']['daq_rate_hz']:g} Hz, the sensor defaults of [sensors.md](sensors.md)); offline runs "
-        f"through the library (`solver/stream.Simulator`), no node.",
+        f"through the library (`solver/stream.Simulator`), no node."
+        + (" This preset rather than the calibrated default (`msg_configs/paper.yaml`, 1.392 N·m): a monitored "
+           "gearbox runs under load, and at the default the teeth part from 150 r/min on and the coupled case is "
+           "chaotic at about 1000–3700 r/min. Run there (`--config msg_configs/paper.yaml`), this study meets its "
+           "goal at 6000 r/min only: at 1000 r/min severity 0.2 first crosses at revolution 17 with 7.5 % false "
+           "alarms, at 3000 r/min the healthy runs cross on 15–18 % of their revolutions."
+           if config_label == f"msg_configs/{STUDY_CONFIG_PATH.name}" else ""),
         f"* Per speed (1000, 3000, 6000 r/min): healthy with noise seed {BASELINE_SEED} "
         f"({settings['baseline_revolutions']} pinion revolutions: the baseline), healthy with seed {CHECK_SEED} "
         f"({settings['check_revolutions']} revolutions: the false-alarm check, the same stretch of the same "
@@ -871,12 +881,14 @@ def indicator_definitions() -> list[str]:
     ]
 
 
-def reproduce(out: Path, cfg: dict, quick: bool = False, log=print, command: str = "") -> Path:
+def reproduce(out: Path, cfg: dict, quick: bool = False, log=print, command: str = "",
+              config_label: str = "msg_configs/paper_10Nm.yaml") -> Path:
+    """Run the study on ``cfg`` (named ``config_label`` in the report) and write its figures and report."""
     out = Path(out)
     results = run_study(cfg, out, quick=quick, log=log)
     report = out.parent / "condition_monitoring.md" if out.name == "condition_monitoring" else \
         out / "condition_monitoring.md"
-    write_report(report, out, results, cfg, command or f"gearbox-sim condition-study --out {out}")
+    write_report(report, out, results, cfg, command or f"gearbox-sim condition-study --out {out}", config_label)
     import json
 
     (out / "results.json").write_text(json.dumps(results, indent=1, allow_nan=False))
