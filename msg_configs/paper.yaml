@@ -70,8 +70,9 @@ load:
 
 solver:
   sample_rate_hz: 20000.0       # output samples per second of simulated time
-  substeps: 5                   # integration steps per output sample (step = 1/(sample_rate*substeps) = 10 us);
-                                # the Poincare points converge at third order in the step (docs/solver.md)
+  substeps: 8                   # integration steps per output sample (step = 1/(sample_rate*substeps) = 6.25 us):
+                                # the coarsest step whose Poincare error stays under 0.3 % of the DTE p-p and whose
+                                # sweeps classify as a 4x finer step's on 95 % of the steps (docs/solver.md)
   modal_cutoff_hz: 20000.0      # keep the linear modes below this frequency...
   implicit_bearings: false      # a separated mesh runs implicitly, a bearing in its clearance explicitly (faster
                                 # and as accurate at this step; the paper's studies at 3.1 us set it true)

@@ -78,7 +78,10 @@ def test_describe_json(described):
     assert d["modal_cutoff_hz"] == 20000.0
     assert isinstance(d["retained_modes"], int) and 0 < d["retained_modes"] < d["dof_count"]
     assert d["highest_retained_mode_hz"] <= d["modal_cutoff_hz"] < d["first_dropped_mode_hz"]
-    assert d["step_s"] == pytest.approx(1.0 / (20000.0 * 5), rel=1e-12)
+    from gearbox_sim_node.model.config import load_config
+
+    solver = load_config()["solver"]
+    assert d["step_s"] == pytest.approx(1.0 / (solver["sample_rate_hz"] * solver["substeps"]), rel=1e-12)
     assert d["mesh_frequency_hz"] == pytest.approx(23 * 4000 / 60, rel=1e-12)
 
 

@@ -84,10 +84,11 @@ def amplitude_at(t, x, freq_hz):
 
 # -- configuration -----------------------------------------------------------------------------------------------
 def test_a_daq_rate_above_the_step_rate_is_refused_naming_the_step_rate():
+    step_rate = {"solver.sample_rate_hz": 20000.0, "solver.substeps": 5}  # 100 kHz
     with pytest.raises(ConfigError, match=r"sensors\.daq_rate_hz: got 110000.0, above the solver's step rate; "
                                           r"accepted: \[1000, 100000\] Hz"):
-        load_config(overrides={"sensors.daq_rate_hz": 110000.0})
-    load_config(overrides={"sensors.daq_rate_hz": 100000.0})  # up to the step rate itself
+        load_config(overrides=step_rate | {"sensors.daq_rate_hz": 110000.0})
+    load_config(overrides=step_rate | {"sensors.daq_rate_hz": 100000.0})  # up to the step rate itself
     load_config(overrides={"sensors.daq_rate_hz": 160000.0, "solver.substeps": 8})  # a finer step allows more
     with pytest.raises(ConfigError, match=r"above the solver's step rate; accepted: \[1000, 40000\] Hz"):
         Simulator(load_config(overrides={"sensors.enabled": True, "sensors.daq_rate_hz": 51200.0}), substeps=2)

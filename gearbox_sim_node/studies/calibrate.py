@@ -6,9 +6,9 @@ claim that ``gearbox-sim paper`` checks, with the same classifier and the same v
 (:func:`gearbox_sim_node.studies.paper.speed_claims` and :func:`~gearbox_sim_node.studies.paper.parameter_claims`):
 
 1. **Pre-screen**, on a coarse grid (input torque log-spaced, mesh damping ratio, Rayleigh ratio): every sweep
-   of the paper's studies (the three speed sweeps on a coarser speed grid) at the node's default step, scored on
-   every claim; the operating points of Figures 11, 13, 15 and 17 are read from the nearest step of the sweep of
-   the same parameter.
+   of the paper's studies (the three speed sweeps on a coarser speed grid) at ``PRESCREEN_SUBSTEPS`` steps per
+   sample, scored on every claim; the operating points of Figures 11, 13, 15 and 17 are read from the nearest
+   step of the sweep of the same parameter.
 2. **Refinement** around the best pre-screened points: a finer local grid, pre-screened the same way.
 3. **Full studies** for the best pre-screened points: every study of ``gearbox-sim paper`` at its step
    (``paper.PAPER_SUBSTEPS``), scored on all claims; the final ranking uses only these.
@@ -53,6 +53,10 @@ COARSE_RANGES = {name: bounds for name, (bounds, _) in OPEN_CHOICES.items()} | {
 PRESCREEN_SPEEDS = 80
 PRESCREEN_SPEED_RANGE = (100.0, 8000.0)  # r/min, as the paper's speed figures
 SETTLE_PERIODS, RECORD_PERIODS = 300, 100
+# The pre-screen's steps per output sample (10 us at 20 kHz), coarser than the node's default: the pre-screen only
+# ranks the points, the full studies at paper.PAPER_SUBSTEPS decide. Fixed, so that the tasks already computed
+# stay valid whatever the node's default step (a task is keyed by its base model, see base_digest).
+PRESCREEN_SUBSTEPS = 5
 FINE_REL_TOL = paper.FINE_REL_TOL
 TOLERANCES = (SWEEP_REL_TOL, FINE_REL_TOL)
 
@@ -266,6 +270,16 @@ def score(stage: str, point: dict, done: dict, settings: Settings = Settings()) 
 
 
 # ------------------------------------------------------------------------------------------------ running
+def prescreen_overrides(base_overrides=()) -> list[str]:
+    """The base model's overrides with the pre-screen's step first (an override of the caller's comes later and
+    wins)."""
+    return [f"solver.substeps={PRESCREEN_SUBSTEPS}", *base_overrides]
+
+
+def prescreen_step_us() -> float:
+    return 1e6 / (load_config()["solver"]["sample_rate_hz"] * PRESCREEN_SUBSTEPS)
+
+
 def base_digest(config_path=None, base_overrides=()) -> str:
     """A digest of the base model every task of a calibration runs on, less the keys each point sets: tasks of
     another base model (another config file or override) are not taken as done."""
@@ -442,6 +456,7 @@ def calibrate(store_path: Path, *, grid: list[dict] | None = None, refine_best: 
     """Pre-screen ``grid`` (default :func:`coarse_grid`), refine around the ``refine_best`` best points,
     pre-screen those, then run the full studies of the ``full_best`` best pre-screened points. Resumable:
     tasks already in ``store_path`` are not run again."""
+    base_overrides = prescreen_overrides(base_overrides)
     store = TaskFile(store_path, base_digest(config_path, base_overrides))
     stop = stop if stop is not None else StopFlag()
     grid = grid if grid is not None else coarse_grid()
@@ -565,7 +580,8 @@ def plot_heatmaps(cal: Calibration, path: Path) -> Path:
         ax.set_title(f"Rayleigh ratio {r:.3g}", fontsize=9)
     axes[0][0].set_ylabel("mesh damping ratio ξ")
     fig.colorbar(im, ax=axes[0].tolist(), label=f"pre-screen claims agreed (of {total})")
-    fig.suptitle("Claims agreed in the pre-screen (every study at the node's default step)", fontsize=10)
+    fig.suptitle(f"Claims agreed in the pre-screen (every study at a {prescreen_step_us():g} us step)",
+                 fontsize=10)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
@@ -596,7 +612,8 @@ def write_report(cal: Calibration, path: Path, figdir: Path, workers: int, sched
          f"uncoupled, coupled; {settings.prescreen_speeds} speeds {PRESCREEN_SPEED_RANGE[0]:g}–"
          f"{PRESCREEN_SPEED_RANGE[1]:g} r/min, {settings.settle_periods} settle + {settings.record_periods} "
          "recorded mesh periods per step) and the five parameter sweeps of Figures 12, 14, 16 and 18 on the "
-         "paper's grids, at the node's default step, scored on every claim (the operating points of Figures 11, "
+         f"paper's grids, at a {prescreen_step_us():g} µs step ({PRESCREEN_SUBSTEPS} substeps), scored on every "
+         "claim (the operating points of Figures 11, "
          "13, 15 and 17 read from the nearest step of the sweep of the same parameter).",
          f"2. **Refinement**: a 3 × 3 × 3 grid at half the coarse spacing around the best pre-screened points, "
          f"inside the accepted ranges (input torque {OPEN_CHOICES['input_torque'][0][0]:g}–"
@@ -660,10 +677,10 @@ def write_report(cal: Calibration, path: Path, figdir: Path, workers: int, sched
         best = (cal.full or cal.prescreened)[0].point
         L += ["", "## The step", "",
               f"At the best point ({_fmt_point(best)}) the pre-screen's sweeps (three speed, five parameter) "
-              "at the node's default "
+              f"at the pre-screen's {prescreen_step_us():g} µs "
               f"step and at a {STEP_CHECK_REFINEMENT}× finer one classify {same} of {total} steps alike "
               f"({100 * same / max(total, 1):.1f} %)." + (" The others:" if differ else ""), ""]
-        L += [f"* {k} at {v:.4g}{' ' + u if u else ''}: {a} at the default step, {b} at the finer"
+        L += [f"* {k} at {v:.4g}{' ' + u if u else ''}: {a} at the pre-screen's step, {b} at the finer"
               for k, v, u, a, b in differ]
     sensitivity = cal.sensitivity
     if sensitivity:

@@ -490,8 +490,9 @@ def write_report(path: Path, figures: Path, results: dict, cfg: dict, command: s
         + (" This preset rather than the calibrated default (`msg_configs/paper.yaml`, 1.392 N·m): a monitored "
            "gearbox runs under load, and at the default the teeth part from 150 r/min on and the coupled case is "
            "chaotic at about 1000–3700 r/min. Run there (`--config msg_configs/paper.yaml`), this study meets its "
-           "goal at 6000 r/min only: at 1000 r/min severity 0.2 first crosses at revolution 17 with 7.5 % false "
-           "alarms, at 3000 r/min the healthy runs cross on 15–18 % of their revolutions."
+           "goal at no speed: the healthy runs cross a threshold on 5–10 % of their revolutions at 1000 r/min, "
+           "10–14 % at 3000 and 1–9 % at 6000 r/min, and at 1000 r/min severity 0.2 first crosses at revolution "
+           "25."
            if config_label == f"msg_configs/{STUDY_CONFIG_PATH.name}" else ""),
         f"* Per speed (1000, 3000, 6000 r/min): healthy with noise seed {BASELINE_SEED} "
         f"({settings['baseline_revolutions']} pinion revolutions: the baseline), healthy with seed {CHECK_SEED} "
