@@ -371,3 +371,12 @@ def test_step_classification_counts_the_steps_classified_alike(monkeypatch):
     # each sweep once per (substeps, stretch): the n-substep runs are shared by both comparisons
     assert sorted(calls) == sorted((k, n, later) for k in paper.SPEED_SWEEPS
                                    for n, later in ((5, False), (20, False), (5, True)))
+
+
+def test_the_shipped_calibration_tasks_stay_valid_for_the_shipped_default():
+    """Every task of docs/paper_calibration/tasks.jsonl is taken as done for the shipped base model: the pre-screen
+    runs at its own step (PRESCREEN_SUBSTEPS), so a change of the node's default step does not void the search
+    (`gearbox-sim calibrate --tasks` would start over)."""
+    path = CONFIGS.parent / "docs" / "paper_calibration" / "tasks.jsonl"
+    rows = sum(1 for line in path.open() if line.strip())
+    assert len(cal.TaskFile(path, cal.base_digest(None, cal.prescreen_overrides())).done) == rows
