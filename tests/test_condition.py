@@ -5,6 +5,7 @@ levels of constructed signals, the baseline's thresholds, and the monitor's inde
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -454,6 +455,29 @@ def test_condition_study_with_the_lumped_model_or_out_at_a_file_is_refused_befor
     err = capsys.readouterr().err
     assert fragment in err and "Traceback" not in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]  # nothing made
+
+
+DEFAULT_CONFIG = str(Path(__file__).resolve().parents[1] / "msg_configs" / "paper.yaml")
+
+
+@pytest.mark.parametrize("argv, torque, label", [
+    ([], 10.15, "msg_configs/paper_10Nm.yaml"),
+    (["--config", DEFAULT_CONFIG], None, DEFAULT_CONFIG),
+    (["--set", "load.input_torque=20"], 20.0, "msg_configs/paper_10Nm.yaml")])
+def test_condition_study_runs_on_the_loaded_preset_unless_told_otherwise(monkeypatch, tmp_path, argv, torque, label):
+    """The study's model is msg_configs/paper_10Nm.yaml (a loaded gearbox), not the calibrated default; --config
+    replaces it and --set changes it, and the report names what it ran on."""
+    from gearbox_sim_node.cli import main
+    from gearbox_sim_node.model.config import load_config
+    from gearbox_sim_node.studies import condition as study
+
+    got = {}
+    monkeypatch.setattr(study, "reproduce", lambda out, cfg, **kw: got.update(cfg=cfg, **kw))
+    assert main(["condition-study", "--quick", "--out", str(tmp_path / "figures"), *argv]) == 0
+    expected = torque if torque is not None else load_config()["load"]["input_torque"]
+    assert got["cfg"]["load"]["input_torque"] == expected
+    assert got["config_label"] == label
+    assert all(a in got["command"] for a in argv)
 
 
 def test_a_crossing_with_frequent_healthy_false_alarms_is_no_detection():

@@ -288,7 +288,7 @@ def evaluate(sweeps: list[Study], points: dict[str, list[Study]], rel_tol: float
     return speed_claims(sweeps, points, results, fine) + parameter_claims(sweeps, points, results, peaks)
 
 
-# The studies run at a finer step than the node's default (10 us): at 12.5 us a few sweep steps in impacting
+# The studies run at a finer step than the node's default (6.25 us): at 12.5 us a few sweep steps in impacting
 # regimes read as period-n or quasi-periodic from the strobes' residual scatter (0.2-0.7 % of the orbit, near the
 # classifier's 1 % tolerance), while at 3.1 us every study's classification is converged (checked at 1.6 us).
 PAPER_SUBSTEPS = 16
