@@ -36,7 +36,7 @@ import numpy as np
 
 from . import paper
 from ..analysis.sweep_analysis import SWEEP_REL_TOL, intervals
-from ..model.config import ConfigError, apply_overrides, flatten, load_config
+from ..model.config import ConfigError, apply_overrides, flatten, load_config, step_rate_hz
 from .sweep import (SWEEP_PARAMETERS, StopFlag, SweepInterrupted, run_in_process, run_on_dask,
                     run_on_local_pool)
 
@@ -276,10 +276,6 @@ def prescreen_overrides(base_overrides=()) -> list[str]:
     return [f"solver.substeps={PRESCREEN_SUBSTEPS}", *base_overrides]
 
 
-def prescreen_step_us() -> float:
-    return 1e6 / (load_config()["solver"]["sample_rate_hz"] * PRESCREEN_SUBSTEPS)
-
-
 def base_digest(config_path=None, base_overrides=()) -> str:
     """A digest of the base model every task of a calibration runs on, less the keys each point sets: tasks of
     another base model (another config file or override) are not taken as done."""
@@ -441,6 +437,7 @@ class Calibration:
     complete: bool
     sensitivity: list[PointScore] = field(default_factory=list)  # other open choices at the best pre-screened point
     step_check: tuple | None = None  # step_agreement at the best point
+    prescreen_step_s: float = math.nan  # the pre-screen's integration step on the calibration's base model
 
 
 def _rank(scores: list[PointScore]) -> list[PointScore]:
@@ -509,7 +506,8 @@ def calibrate(store_path: Path, *, grid: list[dict] | None = None, refine_best: 
         tasks_s[stage] = tasks_s.get(stage, 0.0) + seconds
         if stage == "prescreen" and study in paper.SPEED_SWEEPS:
             tasks_s["prescreen_speed_sweeps"] = tasks_s.get("prescreen_speed_sweeps", 0.0) + seconds
-    return Calibration(grid, refined, scored, full, wall, tasks_s, ok, sens, check)
+    prescreen_step_s = 1.0 / step_rate_hz(load_config(config_path, base_overrides))
+    return Calibration(grid, refined, scored, full, wall, tasks_s, ok, sens, check, prescreen_step_s)
 
 
 # ------------------------------------------------------------------------------------------------ sensitivity
@@ -580,7 +578,7 @@ def plot_heatmaps(cal: Calibration, path: Path) -> Path:
         ax.set_title(f"Rayleigh ratio {r:.3g}", fontsize=9)
     axes[0][0].set_ylabel("mesh damping ratio ξ")
     fig.colorbar(im, ax=axes[0].tolist(), label=f"pre-screen claims agreed (of {total})")
-    fig.suptitle(f"Claims agreed in the pre-screen (every study at a {prescreen_step_us():g} us step)",
+    fig.suptitle(f"Claims agreed in the pre-screen (every study at a {cal.prescreen_step_s * 1e6:g} us step)",
                  fontsize=10)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110, bbox_inches="tight")
@@ -612,7 +610,7 @@ def write_report(cal: Calibration, path: Path, figdir: Path, workers: int, sched
          f"uncoupled, coupled; {settings.prescreen_speeds} speeds {PRESCREEN_SPEED_RANGE[0]:g}–"
          f"{PRESCREEN_SPEED_RANGE[1]:g} r/min, {settings.settle_periods} settle + {settings.record_periods} "
          "recorded mesh periods per step) and the five parameter sweeps of Figures 12, 14, 16 and 18 on the "
-         f"paper's grids, at a {prescreen_step_us():g} µs step ({PRESCREEN_SUBSTEPS} substeps), scored on every "
+         f"paper's grids, at a {cal.prescreen_step_s * 1e6:g} µs step ({PRESCREEN_SUBSTEPS} substeps), scored on every "
          "claim (the operating points of Figures 11, "
          "13, 15 and 17 read from the nearest step of the sweep of the same parameter).",
          f"2. **Refinement**: a 3 × 3 × 3 grid at half the coarse spacing around the best pre-screened points, "
@@ -677,7 +675,7 @@ def write_report(cal: Calibration, path: Path, figdir: Path, workers: int, sched
         best = (cal.full or cal.prescreened)[0].point
         L += ["", "## The step", "",
               f"At the best point ({_fmt_point(best)}) the pre-screen's sweeps (three speed, five parameter) "
-              f"at the pre-screen's {prescreen_step_us():g} µs "
+              f"at the pre-screen's {cal.prescreen_step_s * 1e6:g} µs "
               f"step and at a {STEP_CHECK_REFINEMENT}× finer one classify {same} of {total} steps alike "
               f"({100 * same / max(total, 1):.1f} %)." + (" The others:" if differ else ""), ""]
         L += [f"* {k} at {v:.4g}{' ' + u if u else ''}: {a} at the pre-screen's step, {b} at the finer"
