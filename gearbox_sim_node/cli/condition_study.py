@@ -11,14 +11,16 @@ HELP = "pinion crack detection study: figures and docs/condition_monitoring.md"
 
 
 def add_arguments(p) -> None:
-    add_config_args(p, default_config="msg_configs/paper_10Nm.yaml, a loaded gearbox")
+    from ..studies.condition import STUDY_CONFIG_LABEL
+
+    add_config_args(p, default_config=f"{STUDY_CONFIG_LABEL}, a loaded gearbox")
     p.add_argument("--out", type=Path, default=Path("docs/condition_monitoring"),
                    help="figure directory (default docs/condition_monitoring; the report goes beside it)")
     p.add_argument("--quick", action="store_true", help="20 revolutions a case and a shorter run-up (a fast check)")
 
 
 def run(args) -> int:
-    from ..studies.condition import STUDY_CONFIG_PATH, reproduce
+    from ..studies.condition import STUDY_CONFIG_LABEL, STUDY_CONFIG_PATH, reproduce
 
     cfg = load_config(args.config or STUDY_CONFIG_PATH, args.overrides)
     if cfg["model"]["fidelity"] != "fe":
@@ -34,6 +36,6 @@ def run(args) -> int:
     if args.config is not None:
         command += f" --config {args.config}"
     command += "".join(f" --set {o}" for o in args.overrides)
-    label = str(args.config) if args.config else f"msg_configs/{STUDY_CONFIG_PATH.name}"
+    label = str(args.config) if args.config else STUDY_CONFIG_LABEL
     reproduce(args.out, cfg, quick=args.quick, command=command, config_label=label)
     return 0

@@ -30,12 +30,13 @@ import numpy as np
 
 from .. import signals as sg
 from ..analysis import condition as cm
-from ..model.config import PACKAGE_DIR, apply_overrides, validate
+from ..model.config import PACKAGE_DIR, apply_overrides, load_config, validate
 
 # The study's model: the paper's at 10.15 N m (msg_configs/paper_10Nm.yaml), not the calibrated default. A
-# monitored gearbox runs under load; at the default's 1.4 N m the teeth rattle at every speed from 150 r/min and
-# the coupled case is chaotic at 1000 r/min, where no synchronous average converges (docs/condition_monitoring.md).
+# monitored gearbox runs under load; at the default's 1.4 N m the teeth part at every speed from 150 r/min and the
+# study's healthy runs raise false alarms at every speed (docs/model.md, "The load decides the regime").
 STUDY_CONFIG_PATH = PACKAGE_DIR / "msg_configs" / "paper_10Nm.yaml"
+STUDY_CONFIG_LABEL = f"msg_configs/{STUDY_CONFIG_PATH.name}"  # as the report names it
 SPEEDS_RPM = (1000.0, 3000.0, 6000.0)
 SEVERITIES = (0.1, 0.2, 0.4)
 CRACK_TOOTH = 0
@@ -487,13 +488,10 @@ def write_report(path: Path, figures: Path, results: dict, cfg: dict, command: s
         f"{cfg['load']['input_torque']:g} N·m), sensors on (`sensors.enabled: true`, DAQ "
         f"{cfg['sensors']['daq_rate_hz']:g} Hz, the sensor defaults of [sensors.md](sensors.md)); offline runs "
         f"through the library (`solver/stream.Simulator`), no node."
-        + (" This preset rather than the calibrated default (`msg_configs/paper.yaml`, 1.392 N·m): a monitored "
-           "gearbox runs under load, and at the default the teeth part from 150 r/min on and the coupled case is "
-           "chaotic at about 1000–3700 r/min. Run there (`--config msg_configs/paper.yaml`), this study meets its "
-           "goal at no speed: the healthy runs cross a threshold on 5–10 % of their revolutions at 1000 r/min, "
-           "10–14 % at 3000 and 1–9 % at 6000 r/min, and at 1000 r/min severity 0.2 first crosses at revolution "
-           "25."
-           if config_label == f"msg_configs/{STUDY_CONFIG_PATH.name}" else ""),
+        + (f" This preset rather than the calibrated default (`msg_configs/paper.yaml`, "
+           f"{load_config()['load']['input_torque']:g} N·m), because a monitored gearbox runs under load; "
+           "[model.md](model.md#the-load-decides-the-regime) gives what this study finds at the default."
+           if config_label == STUDY_CONFIG_LABEL else ""),
         f"* Per speed (1000, 3000, 6000 r/min): healthy with noise seed {BASELINE_SEED} "
         f"({settings['baseline_revolutions']} pinion revolutions: the baseline), healthy with seed {CHECK_SEED} "
         f"({settings['check_revolutions']} revolutions: the false-alarm check, the same stretch of the same "
@@ -883,7 +881,7 @@ def indicator_definitions() -> list[str]:
 
 
 def reproduce(out: Path, cfg: dict, quick: bool = False, log=print, command: str = "",
-              config_label: str = "msg_configs/paper_10Nm.yaml") -> Path:
+              config_label: str = STUDY_CONFIG_LABEL) -> Path:
     """Run the study on ``cfg`` (named ``config_label`` in the report) and write its figures and report."""
     out = Path(out)
     results = run_study(cfg, out, quick=quick, log=log)
