@@ -299,3 +299,18 @@ def test_stiff_bearing_damping_stays_stable_with_the_static_correction():
     assert np.array_equal(sim.rate_rows[:Y_BEARING], sim.rows[:Y_BEARING])  # the mesh reads every mode
     chunk = sim.run_for(0.1)
     assert np.isfinite(chunk.data).all()
+
+
+@pytest.mark.parametrize("speed_rpm", [4000.0, 8000.0])
+def test_the_default_step_keeps_the_poincare_error_under_0_3_percent_in_the_impacting_default(speed_rpm):
+    """At the calibrated default the teeth part in every mesh period; the default step's strobes stay within 0.3 %
+    of the DTE's peak-to-peak of the same basis at 80 substeps over the bench's horizon (0.0066 s of mesh
+    periods from the static equilibrium). 10 us (5 substeps) leaves 0.79 % at 8000 r/min, so a coarser default
+    fails this."""
+    model = GearboxModel(load_config())
+    n = max(4, int(round(0.0066 * model.geometry.mesh_frequency_hz(speed_rpm))))
+    fine = Simulator(model, speed_rpm=speed_rpm, substeps=80).run_mesh_periods(n + 0.5)
+    default = Simulator(model, speed_rpm=speed_rpm).run_mesh_periods(n + 0.5)
+    error = np.max(np.abs(default.strobe("dte")[:n] - fine.strobe("dte")[:n]))
+    assert error <= 0.003 * np.ptp(fine.channel("dte")), error / np.ptp(fine.channel("dte"))
+    assert np.any(fine.channel("contact_state") == 0.0)  # the teeth part: the impacting regime this is about
