@@ -136,6 +136,24 @@ def test_scatter_above_tolerance_is_flagged_and_a_wider_tolerance_recovers_the_p
 
 # ------------------------------------------------------------------------------------------ clustering
 
+def test_the_direct_cluster_count_equals_the_k_d_tree_graph(monkeypatch):
+    """Small point sets are counted by a direct pass over all pairs, large ones through a k-d tree and a sparse
+    graph: both give the same single-linkage clusters, at the tolerance's boundary (distances exactly tol) and
+    with chains that join far ends too."""
+    import gearbox_sim_node.analysis.classify as classify
+
+    rng = np.random.default_rng(3)
+    cases = [(rng.normal(size=(60, 3)), 0.3), (rng.integers(0, 5, size=(80, 2)) * 0.25, 0.25),
+             (np.repeat(np.arange(6.0), 15)[:, None] + 1e-4 * rng.normal(size=(90, 2)), 1e-3),
+             (np.arange(40.0)[:, None] * 0.006, 0.01), (np.array([[0.0], [np.nan], [0.0]]), 0.1)]
+    direct = [count_clusters(p, tol) for p, tol in cases]
+    monkeypatch.setattr(classify, "DIRECT_CLUSTER_POINTS", 0)
+    through_tree = [count_clusters(p[np.all(np.isfinite(p), axis=1)], tol) for p, tol in cases]
+    assert direct[:4] == through_tree[:4]
+    assert direct[3] == 1  # the chain of 40 points 0.006 apart is one cluster, 0.23 end to end
+    assert direct[4] == 2 and through_tree[4] == 1  # a NaN row stands alone (the classifier drops it first)
+
+
 def test_clustering_tolerance():
     scale, rel = 1.0, 1e-3
     tol = rel * scale

@@ -334,6 +334,26 @@ def test_run_out_mcap_summarises_the_run_it_wrote(capsys, tmp_path):
     expect_error(capsys, "run", "--out", str(out_path), fragments=("exists; accepted: a new file",))
 
 
+@pytest.mark.parametrize("argv, fragment", [(["--calibration", "0"], "--calibration: got 0; accepted: 1 to 108"),
+                                            (["--calibration", "109"], "--calibration: got 109"),
+                                            (["--calibration", "2", "--workers", "0"], "--workers: got 0; accepted")])
+def test_bench_calibration_refuses_bad_point_counts(capsys, argv, fragment):
+    assert main(["bench", *argv]) == 2
+    assert fragment in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_bench_calibration_times_the_speed_sweeps_of_its_points(capsys):
+    """`bench --calibration 1 --json`: the three speed sweeps of one grid point through the calibration's task
+    runner, and the rates derived from the measured wall time (figures are not asserted)."""
+    assert main(["bench", "--calibration", "1", "--workers", "1", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert (r["points"], r["tasks"], r["workers"]) == (1, 3, 1)
+    assert r["wall_s"] > 0 and r["task_seconds_per_point"] > 0
+    assert r["points_per_minute"] == pytest.approx(60.0 / r["wall_s"])
+    assert r["minutes_per_100_points"] == pytest.approx(100.0 * r["wall_s"] / 60.0)
+
+
 @pytest.mark.parametrize("substeps", ["", "x", "0", "300", "5,-1"])
 def test_bench_classification_refuses_bad_substeps(capsys, substeps):
     assert main(["bench", f"--classification={substeps}"]) == 2

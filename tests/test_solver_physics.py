@@ -110,10 +110,10 @@ def _energy(sim, model, clearance):
     return energy
 
 
-def _kicked(model, substeps):
+def _kicked(model, substeps, seed=7):
     sim = Simulator(model, speed_rpm=0.0, substeps=substeps)
     sim.reset(initial="zero")
-    rng = np.random.default_rng(7)
+    rng = np.random.default_rng(seed)
     # Kick the modes a mesh excitation reaches (below 6 kHz), the way the transmission error does.
     sim.eta_dot[:] = rng.normal(size=sim.basis.n_modes) * (sim.basis.frequencies_hz < 6000.0)
     sim.eta_dot *= 0.5 / np.linalg.norm(sim.rows[[Y_A, Y_B, Y_C]] @ sim.eta_dot)  # ~0.5 m/s at the mesh
@@ -135,25 +135,33 @@ def test_undamped_impacting_energy_is_conserved(case):
     """With backlash and clearances active (violent impacts: ~0.5 m/s at the mesh), no damping and no forcing,
     the energy error is at most a few per cent at a 5 us step and shrinks fast under step refinement, with the
     bearings' springs implicit in their clearance (``solver.implicit_bearings``, the setting for fine steps;
-    explicit, the uncoupled case's error falls only 4.4-fold, 2.1 % to 0.47 %, under this refinement)."""
+    explicit, the uncoupled case's error falls only about 4-fold under this refinement).
+
+    The motion is chaotic, so one kick's largest energy error moves by a factor of 2-4 with a change of its
+    start at rounding level (or of the rounding order of the compiled kernel): the test takes the median over
+    seven kicks."""
     model = GearboxModel(load_config(PAPER_100NM, overrides=[f"model.case={case}"] + UNDAMPED
                                      + ["mesh.te_amplitude=0", "load.input_torque=0", "mesh.stiffness_amplitude=0",
                                         "solver.implicit_bearings=true"]))
     clearance = np.zeros(12) if case == "tooth_only" else np.tile(model.bearing.translational_clearance, 4)
     drifts = []
     for substeps in (10, 40):
-        sim = _kicked(model, substeps)
-        e0 = _energy(sim, model, clearance)
-        worst, separated = 0.0, 0
-        for _ in range(100):
-            chunk = sim.run(20)
-            separated += int(np.sum(chunk.channel("contact_state") == 0))
-            worst = max(worst, abs(_energy(sim, model, clearance) / e0 - 1.0))
-        assert separated > 100  # the backlash is really crossed
-        drifts.append(worst)
-    # Measured: tooth_only 0.078 % / 0.0021 %, uncoupled 3.8 % / 0.089 % (impacts at the bearings too). The
-    # error is made at the contact transitions inside a step; with the events corrected it falls 37-50 fold per
-    # fourfold refinement (before the correction: 4-30 fold, from 0.6 % and 4.9 %).
+        worst_by_kick = []
+        for seed in range(7, 14):
+            sim = _kicked(model, substeps, seed)
+            e0 = _energy(sim, model, clearance)
+            worst, separated = 0.0, 0
+            for _ in range(100):
+                chunk = sim.run(20)
+                separated += int(np.sum(chunk.channel("contact_state") == 0))
+                worst = max(worst, abs(_energy(sim, model, clearance) / e0 - 1.0))
+            assert separated > 100  # the backlash is really crossed
+            worst_by_kick.append(worst)
+        drifts.append(float(np.median(worst_by_kick)))
+    # Measured (medians over the seven kicks): tooth_only 0.23 % / 0.0048 %, uncoupled 2.2 % / 0.067 % (impacts
+    # at the bearings too), single kicks 0.04-0.75 % / 0.001-0.035 % and 1.0-7.7 % / 0.028-0.29 %. The error is
+    # made at the contact transitions inside a step; with the events corrected it falls 30-50 fold per fourfold
+    # refinement (before the correction: 4-30 fold).
     assert drifts[0] < 5e-2, drifts
     assert drifts[1] < 1e-3, drifts
     assert drifts[1] < drifts[0] / 16, drifts

@@ -74,6 +74,7 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from numba import njit
 from scipy import fft as sfft
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
@@ -363,6 +364,41 @@ def _scales(pts: np.ndarray, scale) -> np.ndarray:
     return s
 
 
+#: Up to this many points the clusters are counted by a direct pass over all pairs (compiled: a sweep step's
+#: hundred points take microseconds, where building a k-d tree and a sparse graph takes a millisecond); beyond
+#: it, through a k-d tree.
+DIRECT_CLUSTER_POINTS = 2000
+
+
+@njit(cache=True)
+def _count_clusters_direct(pts, tol):
+    """count_clusters over all pairs, joined in a union-find (path halving)."""
+    m, d = pts.shape
+    parent = np.arange(m)
+    count = m
+    for i in range(m):
+        for j in range(i + 1, m):
+            near = True
+            for k in range(d):
+                if not abs(pts[i, k] - pts[j, k]) <= tol:  # a NaN is far from everything
+                    near = False
+                    break
+            if not near:
+                continue
+            a = i
+            while parent[a] != a:
+                parent[a] = parent[parent[a]]
+                a = parent[a]
+            b = j
+            while parent[b] != b:
+                parent[b] = parent[parent[b]]
+                b = parent[b]
+            if a != b:
+                parent[max(a, b)] = min(a, b)
+                count -= 1
+    return count
+
+
 def count_clusters(points: np.ndarray, tol: float) -> int:
     """Number of single-linkage clusters of ``points`` ((m,) or (m, d)): groups joined by chains of points
     at Chebyshev distance ``<= tol`` (in the units of the points)."""
@@ -371,6 +407,8 @@ def count_clusters(points: np.ndarray, tol: float) -> int:
     m = pts.shape[0]
     if m == 0:
         return 0
+    if m <= DIRECT_CLUSTER_POINTS:
+        return int(_count_clusters_direct(np.ascontiguousarray(pts), float(tol)))
     pairs = cKDTree(pts).query_pairs(r=tol, p=np.inf, output_type="ndarray")
     if pairs.size == 0:
         return m

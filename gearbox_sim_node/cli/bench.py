@@ -53,6 +53,13 @@ def add_arguments(p) -> None:
                    help="how the step moves the classification: the calibration's three pre-screen speed sweeps at "
                         "each of these comma-separated solver.substeps, against 4x finer and against the same step "
                         "on a later stretch (e.g. 5,8)")
+    p.add_argument("--calibration", type=int, default=None, metavar="POINTS",
+                   help="the calibration's throughput: the three pre-screen speed sweeps (3 cases x 80 speeds, "
+                        "300 settle + 100 record periods) of POINTS points of its coarse grid, through its own task "
+                        "runner on --workers local processes; prints points per minute and the minutes for 100 "
+                        "points (e.g. 100)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="with --calibration: local processes (default: all cores)")
     p.add_argument("--kernel-cpu", type=int, default=None,
                    help="with --node: the CPU both kernels are pinned to (default: the last CPU of this process; "
                         "-1: not pinned)")
@@ -83,6 +90,8 @@ def run(args) -> int:
         return _sweep(cfg, args)
     if args.classification is not None:
         return _classification(args)
+    if args.calibration is not None:
+        return _calibration(args)
     if args.faults:
         from .bench_kernel import run_fault_bench
 
@@ -140,6 +149,45 @@ def _classification(args) -> int:
               f"{r['compared_finer']} ({100 * r['alike_finer'] / r['compared_finer']:.1f} %); alike on the "
               f"later stretch {r['alike_later']}/{r['compared_later']} "
               f"({100 * r['alike_later'] / r['compared_later']:.1f} %)")
+    return 0
+
+
+def _calibration(args) -> int:
+    """The calibration's pre-screen speed sweeps at ``args.calibration`` points, timed."""
+    import os
+    import sys
+
+    from ..studies import calibrate as cal
+    from ..studies import paper
+
+    grid = cal.coarse_grid()
+    if not 1 <= args.calibration <= len(grid):
+        raise ConfigError(f"--calibration: got {args.calibration}; accepted: 1 to {len(grid)} points (the coarse "
+                          f"grid's)")
+    workers = args.workers if args.workers is not None else os.cpu_count() or 1
+    if workers < 1:
+        raise ConfigError(f"--workers: got {workers}; accepted: >= 1")
+    # Points spread evenly over the grid's order (torque outermost), so that light and heavy loads both count.
+    picked = [grid[int(i)] for i in np.round(np.linspace(0, len(grid) - 1, args.calibration))]
+    tasks = [t for t in cal.prescreen_tasks(picked) if t.study in paper.SPEED_SWEEPS]
+    base = cal.prescreen_overrides(args.overrides)
+    with tempfile.TemporaryDirectory() as tmp:
+        store = cal.TaskFile(Path(tmp) / "tasks.jsonl", cal.base_digest(args.config, base))
+        t0 = time.perf_counter()
+        cal.run_tasks(tasks, store, workers=workers, config_path=args.config, base_overrides=base,
+                      progress=sys.stderr.isatty() and not args.json, desc="bench --calibration")
+        wall = time.perf_counter() - t0
+        task_s = sum(row["wall_s"] for row in store.done.values())
+    n = len(picked)
+    result = {"points": n, "tasks": len(tasks), "workers": workers, "substeps": cal.PRESCREEN_SUBSTEPS,
+              "wall_s": wall, "points_per_minute": 60.0 * n / wall, "minutes_per_100_points": 100.0 * wall / n / 60.0,
+              "task_seconds_per_point": task_s / n}
+    if args.json:
+        print_json(result)
+        return 0
+    print(f"{n} points x 3 speed sweeps ({len(tasks)} tasks) on {workers} processes: {wall:.1f} s wall, "
+          f"{result['points_per_minute']:.2f} points/min, {result['minutes_per_100_points']:.1f} min per 100 "
+          f"points; {result['task_seconds_per_point']:.1f} task-s per point (target: 100 points in <= 10 min)")
     return 0
 
 

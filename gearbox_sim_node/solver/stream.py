@@ -159,6 +159,7 @@ class Simulator:
         self._pending_sensors: list = []  # (chunk, capture, first step) run with defer_sensors, oldest first
         self._no_capture = np.empty((1, kernel.N_CAPTURE))
         self._speed = self._check_speed(speed_rpm if speed_rpm is not None else self.model.config["load"]["speed_rpm"])
+        self._static_eta = None  # the static equilibrium's modal coordinates, once reset has computed them
         self.reset()
 
     MODE_PADDING = 4  # one AVX2 vector of doubles
@@ -188,7 +189,9 @@ class Simulator:
         self.kappa_prev = np.zeros(13)
         self.clock = np.zeros(5)
         if initial == "static":
-            self.eta[:] = self.basis.project(self.model, self.model.static_equilibrium())
+            if self._static_eta is None:  # the model never changes: computed once
+                self._static_eta = self.basis.project(self.model, self.model.static_equilibrium())
+            self.eta[:] = self._static_eta
         elif initial != "zero":
             raise ValueError(f"initial: got {initial!r}; accepted: 'static' or 'zero'")
         self.samples_done = 0

@@ -200,7 +200,7 @@ def run_task(task: Task, config_path=None, base_overrides=(), stop=None) -> dict
         overrides.append(f"solver.substeps={STEP_CHECK_REFINEMENT * default}")
     t0 = time.perf_counter()
     paper.run_in_process(study, task.settings.settle_periods, task.settings.record_periods, config_path, overrides,
-                         stop=stop)
+                         stop=stop, classify=False)
     cache: dict = {}
     res = {f"{tol:g}": _slim(paper.classified([study], tol, cache)[study.key]) for tol in TOLERANCES}
     return {"id": task.id, "results": res, "dte_peak": paper.dte_peak(study), "wall_s": time.perf_counter() - t0}

@@ -109,14 +109,17 @@ def _run(study: Study, recordings: Path, settle: int, record: int, workers, log,
         log(f"{study.key}: {len(study.values)} steps in {time.perf_counter() - t0:.1f} s")
 
 
-def run_in_process(study: Study, settle: int, record: int, config_path=None, overrides=(), stop=None) -> None:
+def run_in_process(study: Study, settle: int, record: int, config_path=None, overrides=(), stop=None,
+                   classify: bool = True) -> None:
     """Run a study in this process without writing a recording (the calibration's path): the same blocks as
-    :func:`_run`, so the same Poincare points and the same classification."""
+    :func:`_run`, so the same Poincare points and the same classification. ``classify=False`` leaves
+    ``study.result`` to the caller (the calibration classifies the points at its own tolerances)."""
     cfg = study_config(study, config_path, overrides)
     spec = study_spec(study, cfg, settle, record)
     study.steps = sweep_step_points(cfg, spec, stop=stop)
-    study.result = classify_steps(study.steps, study.parameter, SWEEP_PARAMETERS[study.parameter][2],
-                                  case=study.case)
+    if classify:
+        study.result = classify_steps(study.steps, study.parameter, SWEEP_PARAMETERS[study.parameter][2],
+                                      case=study.case)
 
 
 def _num(v) -> str:

@@ -184,12 +184,30 @@ def _advance(sim, n_samples: int, stop) -> None:
         n_samples -= n
 
 
-def run_block(cfg: dict, spec: SweepSpec, indices: list[int], stop=None) -> BlockResult:
+def _start_simulator(cfg: dict, spec: SweepSpec, value: float, reuse: dict | None):
+    """A simulator at the static equilibrium for the step of ``value``. The blocks of a speed sweep share one
+    model, so one that an earlier block of the same sweep left in ``reuse`` is reset rather than rebuilt: its
+    state is then that of a new one (same modes, propagators and static equilibrium; tested), without computing
+    the modes and propagators again."""
+    shared = reuse is not None and spec.parameter == "speed_rpm"
+    if shared and "simulator" in reuse:
+        sim = reuse["simulator"]
+        sim.reset()
+        sim.speed_rpm = spec.speed_of(value)
+        return sim
+    sim = make_simulator(validate(apply_overrides(cfg, spec.overrides(value))), speed_rpm=spec.speed_of(value))
+    if shared:
+        reuse["simulator"] = sim
+    return sim
+
+
+def run_block(cfg: dict, spec: SweepSpec, indices: list[int], stop=None, reuse: dict | None = None) -> BlockResult:
     """Run the steps ``indices`` in order, each continuing from the previous one (top level: picklable).
 
     ``stop`` (anything with ``is_set()``) is read between chunks of at most MAX_CHUNK_SAMPLES samples: once it
     is set the block ends there and returns the steps it finished (``stopped`` is then True); the step in
-    progress is dropped, never recorded in part."""
+    progress is dropped, never recorded in part. ``reuse``: a dict that the blocks of one sweep run in one
+    process share, to start from one simulator (see _start_simulator); None builds one per block."""
     from ..blas import one_blas_thread
 
     stop = stop if stop is not None else StopFlag()
@@ -202,7 +220,7 @@ def run_block(cfg: dict, spec: SweepSpec, indices: list[int], stop=None) -> Bloc
                 break
             v = spec.values[i]
             if sim is None:  # the block's first step, or the first after a blow-up: from the static equilibrium
-                sim = make_simulator(validate(apply_overrides(cfg, spec.overrides(v))), speed_rpm=spec.speed_of(v))
+                sim = _start_simulator(cfg, spec, v, reuse)
             elif spec.parameter == "speed_rpm":
                 sim.speed_rpm = v
             else:
@@ -259,8 +277,9 @@ def sweep_step_points(cfg: dict, spec: SweepSpec, steps_per_block: int = STEPS_P
     recording's classification would read (no file is written): the same blocks, hence the same numbers."""
     blocks = plan_blocks(cfg, spec, blocks_for(len(spec.values), steps_per_block))
     out: list[StepPoints] = []
+    reuse: dict = {}
     for b in blocks:
-        result = run_block(cfg, spec, b, stop)
+        result = run_block(cfg, spec, b, stop, reuse)
         if result.stopped:
             raise SweepInterrupted(f"stopped after {len(out) + len(result.steps)} of {len(spec.values)} steps")
         out += block_step_points(spec, result)
