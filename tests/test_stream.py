@@ -122,6 +122,23 @@ def test_chunking_does_not_change_the_output(sim, split):
             assert p.strobe_time.min() >= p.time[0] and p.strobe_time.max() <= p.time[-1] + dt
 
 
+def test_settling_evolves_the_state_as_a_run_does(sim):
+    """``settle`` keeps no rows (a sweep step's settling) but the motion after it is bit for bit the one after a
+    ``run`` of the same length: same samples, strobes and time; with the sensors on it is a run."""
+    sim.run(333)
+    after_run = sim.run(200)
+    sim.reset()
+    assert sim.settle(333) is None
+    after_settle = sim.run(200)
+    np.testing.assert_array_equal(after_settle.time, after_run.time)
+    np.testing.assert_array_equal(after_settle.data, after_run.data)
+    np.testing.assert_array_equal(after_settle.strobe_data, after_run.strobe_data)
+    with_sensors = Simulator(load_config(PAPER_100NM, ["sensors.enabled=true"]), speed_rpm=SPEED)
+    with_sensors.settle(100)
+    assert with_sensors.time == pytest.approx(100 * with_sensors.sample_period)
+    assert with_sensors.run(50).sensor_time is not None
+
+
 def test_chunking_is_exact_while_bearings_cross_their_clearance():
     """Under a light load the bearings move in and out of their clearances (the kernel then treats their springs
     implicitly, and skips that work while all are outside): chunk boundaries still change nothing."""

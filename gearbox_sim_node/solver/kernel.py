@@ -311,7 +311,8 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     count, mesh periods completed modulo the hunting period (the teeth in contact)].
     faulty: 1 evaluates the force law with the gear faults of ``fp`` (``model.faults.pack_fault_parameters``),
     0 with healthy gears (the faults' terms left out altogether); fp also gives the truth channels.
-    out: (n_samples, N_CHANNELS); strobe_out: (capacity, 1 + N_CHANNELS) rows of [time, channels...].
+    out: (n_samples, N_CHANNELS), or no rows, which leaves the samples unwritten (a settling run: the state is
+    still checked at each); strobe_out: (capacity, 1 + N_CHANNELS) rows of [time, channels...].
     capture: 1 writes the state at every step's start into ``captured`` (n_samples * substeps, N_CAPTURE), the
     input of the sensor channels (``solver/sensors.py``): the x and y displacements of the four bearings' journals,
     their velocities, and the mesh periods completed (modulo the hunting period) plus the mesh phase over 2 pi; 0
@@ -379,6 +380,7 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     phase = clock[1]
     history = int(clock[2])  # explicit modal forces of earlier steps that are consistent with the current law
     n_strobe = 0
+    keep_samples = out.shape[0] > 0
     capacity = strobe_out.shape[0]
     sample = 0
     until_sample = 0  # steps left before the next output sample
@@ -440,10 +442,11 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                 clock[3] = n_strobe
                 clock[4] = periods
                 return status, bad, t
-            _torsion(trows, eta, tors)
-            if not faulty:  # the faulty law's state is already that of the step's start
-                gear_angles(periods, phase, fp, fs)
-            write_channels(y, tors, diag, speed, phase, fs, out, sample, 0)
+            if keep_samples:
+                _torsion(trows, eta, tors)
+                if not faulty:  # the faulty law's state is already that of the step's start
+                    gear_angles(periods, phase, fp, fs)
+                write_channels(y, tors, diag, speed, phase, fs, out, sample, 0)
             sample += 1
             until_sample = substeps
         until_sample -= 1

@@ -158,6 +158,7 @@ class Simulator:
         self.sensors = sensor_chain(self.model.config, self.step, self.model.geometry)  # None: sensors off
         self._pending_sensors: list = []  # (chunk, capture, first step) run with defer_sensors, oldest first
         self._no_capture = np.empty((1, kernel.N_CAPTURE))
+        self._no_samples = np.empty((0, sg.N_CHANNELS))  # settle's output: none
         self._speed = self._check_speed(speed_rpm if speed_rpm is not None else self.model.config["load"]["speed_rpm"])
         self._static_eta = None  # the static equilibrium's modal coordinates, once reset has computed them
         self.reset()
@@ -294,18 +295,41 @@ class Simulator:
         With the sensors on, ``defer_sensors`` leaves the chunk's sensor rows to :meth:`complete_sensors` (which a
         node calls in its own thread while the kernel runs the next chunk in another); otherwise they are there."""
         n_samples, start, end = self._chunk_request(n_samples, speed_end_rpm)
+        out = np.empty((n_samples, sg.N_CHANNELS))
+        buffer, captured = self.sensors.capture_buffer(n_samples * self.substeps) if self.sensors is not None \
+            else (None, self._no_capture)
+        t0 = self.time
+        strobes, m = self._run_kernel(n_samples, start, end, out, captured)
+        first_step = (self.samples_done - n_samples) * self.substeps
+        time = t0 + self.sample_period * np.arange(n_samples)
+        chunk = Chunk(time, out, strobes[:m, 0].copy(), strobes[:m, 1:].copy())
+        if self.sensors is not None:
+            self._pending_sensors.append((chunk, buffer, first_step))
+            if not defer_sensors:
+                self.complete_sensors(chunk)
+        return chunk
+
+    def settle(self, n_samples: int) -> None:
+        """Advance ``n_samples`` samples at the current speed and keep nothing of them (a sweep step's settling):
+        the state evolves exactly as under :meth:`run`, checked for blow-up at each sample, but no sample row is
+        written. With the sensors on it is :meth:`run` (the sensor chain must see every step)."""
+        if self.sensors is not None:
+            self.run(n_samples)
+            return
+        n_samples, start, end = self._chunk_request(n_samples, None)
+        self._run_kernel(n_samples, start, end, self._no_samples, self._no_capture)
+
+    def _run_kernel(self, n_samples, start, end, out, captured) -> tuple[np.ndarray, int]:
+        """One kernel call over ``n_samples`` (rows into ``out``, unless it has none): (strobe rows, how many).
+        A failed call leaves the state as it was and raises SimulationDiverged."""
         duration = n_samples * self.sample_period
         capacity = int(math.ceil(duration * self.pinion_teeth * max(start, end) / 60.0)) + 2
-        out = np.empty((n_samples, sg.N_CHANNELS))
         strobes = np.empty((capacity, 1 + sg.N_CHANNELS))
-        t0 = self.time
-        self.clock[0] = t0
+        self.clock[0] = self.time
         saved = self.get_state()
         law = self.law
         rows, vrows, trows, irows, E, G, event_table, g_static = self._kernel_arrays
         eta, eta_dot, ge_prev, ge_prev2 = self._modal_state
-        buffer, captured = self.sensors.capture_buffer(n_samples * self.substeps) if self.sensors is not None \
-            else (None, self._no_capture)
         status, where, t_fail = kernel.run_chunk(
             n_samples, self.substeps, self.step, float(self.pinion_teeth), start, end,
             rows, vrows, trows, irows, self.implicit_coupling, self.IMPLICIT_MODES[self.implicit_contacts],
@@ -317,16 +341,8 @@ class Simulator:
             self.set_state(saved)  # the failed chunk is discarded
             raise self._diverged(status, where, t_fail)
         self._speed = end
-        first_step = self.samples_done * self.substeps
         self.samples_done += n_samples
-        m = int(self.clock[3])
-        time = t0 + self.sample_period * np.arange(n_samples)
-        chunk = Chunk(time, out, strobes[:m, 0].copy(), strobes[:m, 1:].copy())
-        if self.sensors is not None:
-            self._pending_sensors.append((chunk, buffer, first_step))
-            if not defer_sensors:
-                self.complete_sensors(chunk)
-        return chunk
+        return strobes, int(self.clock[3])
 
     def complete_sensors(self, chunk: Chunk | None = None) -> Chunk | None:
         """Compute the sensor rows of the chunks run with ``defer_sensors``, in the order they ran, up to
@@ -445,6 +461,10 @@ class LumpedStream:
         row[sg.COL_SPEED] = speed_rpm
         row[sg.COL_TOOTH_STIFFNESS_FACTOR] = 1.0
         return row
+
+    def settle(self, n_samples: int) -> None:
+        """As :meth:`Simulator.settle` (here a :meth:`run` whose rows are dropped)."""
+        self.run(n_samples)
 
     def run(self, n_samples: int, speed_end_rpm: float | None = None, defer_sensors: bool = False) -> Chunk:
         """As :meth:`Simulator.run`; the lumped model has no bearings, so no sensor rows (``defer_sensors`` is

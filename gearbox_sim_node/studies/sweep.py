@@ -180,7 +180,7 @@ def _advance(sim, n_samples: int, stop) -> None:
         if stop.is_set():
             raise _Stopped
         n = min(n_samples, MAX_CHUNK_SAMPLES)
-        sim.run(n)
+        sim.settle(n)
         n_samples -= n
 
 
