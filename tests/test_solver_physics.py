@@ -158,9 +158,9 @@ def test_undamped_impacting_energy_is_conserved(case):
             assert separated > 100  # the backlash is really crossed
             worst_by_kick.append(worst)
         drifts.append(float(np.median(worst_by_kick)))
-    # Measured (medians over the seven kicks): tooth_only 0.23 % / 0.0048 %, uncoupled 2.2 % / 0.067 % (impacts
-    # at the bearings too), single kicks 0.04-0.75 % / 0.001-0.035 % and 1.0-7.7 % / 0.028-0.29 %. The error is
-    # made at the contact transitions inside a step; with the events corrected it falls 30-50 fold per fourfold
+    # Measured (medians over the seven kicks): tooth_only 0.21 % / 0.0067 %, uncoupled 2.5 % / 0.062 % (impacts
+    # at the bearings too), single kicks 0.06-0.93 % / 0.001-0.038 % and 0.9-8.5 % / 0.025-0.26 %. The error is
+    # made at the contact transitions inside a step; with the events corrected it falls 30-40 fold per fourfold
     # refinement (before the correction: 4-30 fold).
     assert drifts[0] < 5e-2, drifts
     assert drifts[1] < 1e-3, drifts

@@ -7,9 +7,7 @@ fixed 12-vectors A, B, C. So the force law needs only these projections of the d
 
 and returns generalised forces Q on the same rows; by virtual work the nodal forces are P^T Q and the modal
 forces Phi^T P^T Q, where P (17 x n_dof) is :func:`projection_matrix`. The fast kernel holds R = P Phi (17 x
-retained modes); the scipy reference applies P to the full state. Both evaluate the one law, :func:`forces_at`
-(the reference through :func:`nonlinear_forces`; the kernel gives it the transmission error itself, carried
-from step to step).
+retained modes); the scipy reference applies P to the full state. Both call the one :func:`nonlinear_forces`.
 
 The linear part (shafts, linear bearings, mean mesh stiffness along the nominal direction V0, Rayleigh damping)
 is integrated by the caller, so Q is the remainder
@@ -174,26 +172,6 @@ def faulty_forces(y, yd, mesh_phase, mesh_omega, mp, table, bk, bc, bcl, Q, diag
                   te_extra_rate, centre_dx, centre_dy):
     """:func:`nonlinear_forces` with the gear faults' terms (``model.faults.fault_state``): a factor on the mesh
     stiffness, an added transmission error (m) and its rate (m/s), and an offset of the centre line (m)."""
-    te_arg = mesh_phase + mp[P_TE_PHASE]
-    te, te_rate = transmission_error(math.sin(te_arg), math.cos(te_arg), mesh_omega, mp, te_extra, te_extra_rate)
-    forces_at(y, yd, mesh_phase, te, te_rate, mp, table, bk, bc, bcl, Q, diag, stiffness_factor, centre_dx,
-              centre_dy)
-
-
-@njit(cache=True, error_model="numpy")
-def transmission_error(sin_te, cos_te, mesh_omega, mp, te_extra, te_extra_rate):
-    """Eq. 4-5's transmission error (m) and its rate (m/s), from the sine and cosine of its argument mesh_phase +
-    mp[P_TE_PHASE], with a fault's added error and rate. Not inlined at numba's level, so that a fast-math
-    caller cannot reassociate it: every place that evaluates the law then rounds it alike."""
-    return mp[P_TE_AMP] * sin_te + te_extra, mp[P_TE_AMP] * mesh_omega * cos_te + te_extra_rate
-
-
-@njit(cache=True, error_model="numpy", inline="always")  # inlined into the kernel's step loop
-def forces_at(y, yd, mesh_phase, te, te_rate, mp, table, bk, bc, bcl, Q, diag, stiffness_factor, centre_dx,
-              centre_dy):
-    """:func:`faulty_forces` given the transmission error ``te`` (m) and its rate (m/s), faults included (see
-    :func:`transmission_error`; the kernel carries the sine and cosine of its argument from step to step by a
-    rotation instead of two library calls)."""
     drive = mp[P_DRIVE]
     b0 = mp[P_B0]
     # Eq. 2: centre distance; Eq. 2, 6 and 10-11 in the coupled case: line of action and backlash follow it.
@@ -225,8 +203,11 @@ def forces_at(y, yd, mesh_phase, te, te_rate, mp, table, bk, bc, bcl, Q, diag, s
         cphi = mp[P_COS_PHI0]
         sphi = mp[P_SIN_PHI0]
     # Eq. 4-5: deflection along the line of action, less the transmission error.
-    delta = cphi * y[Y_A] + sphi * y[Y_B] + y[Y_C] - te
-    delta_rate = cphi * yd[Y_A] + sphi * yd[Y_B] + yd[Y_C] - te_rate
+    te_arg = mesh_phase + mp[P_TE_PHASE]
+    sin_te = math.sin(te_arg)
+    cos_te = math.cos(te_arg)
+    delta = cphi * y[Y_A] + sphi * y[Y_B] + y[Y_C] - mp[P_TE_AMP] * sin_te - te_extra
+    delta_rate = cphi * yd[Y_A] + sphi * yd[Y_B] + yd[Y_C] - mp[P_TE_AMP] * mesh_omega * cos_te - te_extra_rate
     k_m = (mp[P_K_MEAN] + mp[P_K_AMP] * tvms_shape(table, mesh_phase)) * stiffness_factor
     # Eq. 7, 12, 14-15: dead zone, separation; damping acts while the teeth are in contact.
     f = dead_zone(delta, half_backlash)
@@ -300,8 +281,6 @@ def write_channels(y, torsion, diag, speed_rpm, mesh_phase, truth, table, i, c0)
 # codes (model/config.py); the channel writer the layout of signals.py.
 drop_stale_cache(nonlinear_forces, [__file__, _mesh.__file__, _tvms.__file__, _config.__file__])
 drop_stale_cache(faulty_forces, [__file__, _mesh.__file__, _tvms.__file__, _config.__file__])
-drop_stale_cache(forces_at, [__file__, _mesh.__file__, _tvms.__file__, _config.__file__])
-drop_stale_cache(transmission_error, [__file__, _mesh.__file__, _tvms.__file__, _config.__file__])
 drop_stale_cache(write_channels, [__file__, sg.__file__, _faults.__file__])
 
 

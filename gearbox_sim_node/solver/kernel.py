@@ -38,16 +38,15 @@ from .forces import (
     P_COS_PHI0,
     P_K_MEAN,
     P_SIN_PHI0,
-    P_TE_PHASE,
     Y_A,
     Y_B,
     Y_BEARING,
     Y_C,
     Y_DX,
     Y_DY,
-    forces_at,
+    faulty_forces,
     nominal_mesh_deflection,
-    transmission_error,
+    nonlinear_forces,
     write_channels,
 )
 from ..model.faults import (
@@ -151,15 +150,6 @@ def _torsion(trows, eta, out):
         for i in range(eta.shape[0]):
             s += trows[r, i] * eta[i]
         out[r] = s
-
-
-@njit(cache=True, error_model="numpy")
-def _te_sin_cos(mesh_phase, te_phase):
-    """(sin, cos) of the transmission error's argument. Deliberately neither fast-math nor inlined at numba's
-    level: the caller's reassociation must not fold te_phase into its phase sums, or the rounding would depend on
-    where a chunk starts."""
-    a = mesh_phase + te_phase
-    return math.sin(a), math.cos(a)
 
 
 @njit(cache=True, error_model="numpy")
@@ -388,25 +378,13 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     # The projections and the force law at the first step's start; each step then evaluates them at its end,
     # where they serve its contact events, its strobe and the next step.
     omega_m = TWO_PI * pinion_teeth * (speed_start_rpm + (speed_end_rpm - speed_start_rpm) * 0.5 / n_steps) / 60.0
-    # The transmission error's argument, mesh phase + te_phase: its sine and cosine at the step's start, carried
-    # to the step's end by a rotation through omega h (two library calls fewer per step), and computed afresh at
-    # every strobe and every output sample, so that the rotation's rounding does not build up and a chunk
-    # boundary (always at a sample) changes nothing; and their values at a strobe (mesh phase 0).
-    te_phase = mp[P_TE_PHASE]
-    sin_te, cos_te = _te_sin_cos(phase, te_phase)
-    sin_te0, cos_te0 = _te_sin_cos(0.0, te_phase)
-    omega_rotation = -1.0  # the rotation's (cos, sin) of omega h are for this omega
-    rot_c = 1.0
-    rot_s = 0.0
     _project(rows, vrows, eta, eta_dot, y, yd)
     if faulty:
         fault_state(periods, phase, omega_m, fp, fs)
-        te, te_rate = transmission_error(sin_te, cos_te, omega_m, mp, fs[S_TE], fs[S_TE_RATE])
-        forces_at(y, yd, phase, te, te_rate, mp, table, bk, bc, bcl, Q, diag, fs[S_STIFFNESS_FACTOR],
-                  fs[S_CENTRE_DX], fs[S_CENTRE_DY])
+        faulty_forces(y, yd, phase, omega_m, mp, table, bk, bc, bcl, Q, diag, fs[S_STIFFNESS_FACTOR], fs[S_TE],
+                      fs[S_TE_RATE], fs[S_CENTRE_DX], fs[S_CENTRE_DY])
     else:
-        te, te_rate = transmission_error(sin_te, cos_te, omega_m, mp, 0.0, 0.0)
-        forces_at(y, yd, phase, te, te_rate, mp, table, bk, bc, bcl, Q, diag, 1.0, 0.0, 0.0)
+        nonlinear_forces(y, yd, phase, omega_m, mp, table, bk, bc, bcl, Q, diag)
     omega_law = omega_m
     n_inside = 0
     for j in range(12):
@@ -418,12 +396,10 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
         if omega_m != omega_law:  # a speed ramp: the law's transmission-error rate moved
             if faulty:
                 fault_state(periods, phase, omega_m, fp, fs)
-                te, te_rate = transmission_error(sin_te, cos_te, omega_m, mp, fs[S_TE], fs[S_TE_RATE])
-                forces_at(y, yd, phase, te, te_rate, mp, table, bk, bc, bcl, Q, diag, fs[S_STIFFNESS_FACTOR],
-                          fs[S_CENTRE_DX], fs[S_CENTRE_DY])
+                faulty_forces(y, yd, phase, omega_m, mp, table, bk, bc, bcl, Q, diag, fs[S_STIFFNESS_FACTOR],
+                              fs[S_TE], fs[S_TE_RATE], fs[S_CENTRE_DX], fs[S_CENTRE_DY])
             else:
-                te, te_rate = transmission_error(sin_te, cos_te, omega_m, mp, 0.0, 0.0)
-                forces_at(y, yd, phase, te, te_rate, mp, table, bk, bc, bcl, Q, diag, 1.0, 0.0, 0.0)
+                nonlinear_forces(y, yd, phase, omega_m, mp, table, bk, bc, bcl, Q, diag)
             omega_law = omega_m
         if capture:  # the sensors' input: the journals' motion and the gears' rotation at the step's start
             for j in range(N_CAPTURE_BEARINGS):
@@ -551,27 +527,15 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
             if periods_end >= hunting:
                 periods_end = 0.0
         event = False
-        if strobe_here or until_sample == 0:  # afresh at a strobe and where the next step starts a sample
-            sin_end, cos_end = _te_sin_cos(phase_end, te_phase)
-        else:
-            if omega_m != omega_rotation:
-                rot_c = math.cos(omega_m * step)
-                rot_s = math.sin(omega_m * step)
-                omega_rotation = omega_m
-            sin_end = sin_te * rot_c + cos_te * rot_s
-            cos_end = cos_te * rot_c - sin_te * rot_s
         if faulty:  # the fault state depends on the time alone: once per step, not per pass below
             fault_state(periods_end, phase_end, omega_m, fp, fs)
-            te, te_rate = transmission_error(sin_end, cos_end, omega_m, mp, fs[S_TE], fs[S_TE_RATE])
-        else:
-            te, te_rate = transmission_error(sin_end, cos_end, omega_m, mp, 0.0, 0.0)
         while True:  # twice where a contact event corrected the state
             _project(rows, vrows, eta, eta_dot, y, yd)
             if faulty:
-                forces_at(y, yd, phase_end, te, te_rate, mp, table, bk, bc, bcl, Q, diag, fs[S_STIFFNESS_FACTOR],
-                          fs[S_CENTRE_DX], fs[S_CENTRE_DY])
+                faulty_forces(y, yd, phase_end, omega_m, mp, table, bk, bc, bcl, Q, diag, fs[S_STIFFNESS_FACTOR],
+                              fs[S_TE], fs[S_TE_RATE], fs[S_CENTRE_DX], fs[S_CENTRE_DY])
             else:
-                forces_at(y, yd, phase_end, te, te_rate, mp, table, bk, bc, bcl, Q, diag, 1.0, 0.0, 0.0)
+                nonlinear_forces(y, yd, phase_end, omega_m, mp, table, bk, bc, bcl, Q, diag)
             n_inside = 0
             for j in range(12):
                 n_inside += abs(y[Y_BEARING + j]) < bcl[j]
@@ -632,12 +596,10 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
             _project(rows, vrows, ei, edi, ys, yds)
             if faulty:
                 fault_state(periods_end, 0.0, omega_m, fp, fss)
-                te_s, te_rate_s = transmission_error(sin_te0, cos_te0, omega_m, mp, fss[S_TE], fss[S_TE_RATE])
-                forces_at(ys, yds, 0.0, te_s, te_rate_s, mp, table, bk, bc, bcl, Qs, diags, fss[S_STIFFNESS_FACTOR],
-                          fss[S_CENTRE_DX], fss[S_CENTRE_DY])
+                faulty_forces(ys, yds, 0.0, omega_m, mp, table, bk, bc, bcl, Qs, diags, fss[S_STIFFNESS_FACTOR],
+                              fss[S_TE], fss[S_TE_RATE], fss[S_CENTRE_DX], fss[S_CENTRE_DY])
             else:
-                te_s, te_rate_s = transmission_error(sin_te0, cos_te0, omega_m, mp, 0.0, 0.0)
-                forces_at(ys, yds, 0.0, te_s, te_rate_s, mp, table, bk, bc, bcl, Qs, diags, 1.0, 0.0, 0.0)
+                nonlinear_forces(ys, yds, 0.0, omega_m, mp, table, bk, bc, bcl, Qs, diags)
                 gear_angles(periods_end, 0.0, fp, fss)
             if n_strobe < capacity:
                 strobe_out[n_strobe, 0] = t + theta * step
@@ -648,8 +610,6 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                 clock[3] = n_strobe
                 return STATUS_STROBE_OVERFLOW, -1, t
         phase = phase_end
-        sin_te = sin_end
-        cos_te = cos_end
         periods = periods_end
     t = t_start + n_steps * step
     clock[1] = phase
