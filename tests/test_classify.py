@@ -271,3 +271,38 @@ def test_as_dict():
     assert d["motion"] == "chaotic" and isinstance(d["lyapunov"], float) and isinstance(d["clusters"], int)
     assert isinstance(c, Classification)
     assert classify_points(logistic(3.2, 100)).as_dict()["lyapunov"] is None
+
+
+def test_without_a_second_opinion_the_motion_is_the_same_and_the_lyapunov_estimate_is_skipped():
+    x, v = two_frequency(300)
+    cases = [logistic(4.0, 300), henon_x(150), x, np.column_stack([x, v]), logistic(3.5, 200), logistic(4.0, 60)]
+    for pts in cases:
+        full = classify_points(pts)
+        lean = classify_points(pts, second_opinion=False)
+        assert (lean.motion, lean.period, lean.clusters) == (full.motion, full.period, full.clusters)
+        assert lean.zero_one_k == full.zero_one_k or (np.isnan(lean.zero_one_k) and np.isnan(full.zero_one_k))
+    chaotic = classify_points(logistic(4.0, 300), second_opinion=False)
+    assert chaotic.lyapunov is None and "not asked for a second opinion" in chaotic.evidence
+
+
+def test_without_a_second_opinion_an_undecided_0_1_test_still_gets_the_lyapunov_vote(monkeypatch):
+    from gearbox_sim_node.analysis import classify as cl
+
+    monkeypatch.setattr(cl, "zero_one_test", lambda series, **kw: 0.5)   # between K_REGULAR and K_CHAOTIC
+    full = classify_points(logistic(4.0, 300))
+    lean = classify_points(logistic(4.0, 300), second_opinion=False)
+    assert lean == full and lean.lyapunov is not None and lean.motion == "chaotic"
+
+
+def test_the_0_1_test_frequencies_are_reused_unchanged_across_records():
+    from gearbox_sim_node.analysis import classify as cl
+
+    x = logistic(4.0, 200)
+    first = zero_one_test(x)
+    for n in (100, 150, 250):                                  # other lengths in between
+        zero_one_test(logistic(4.0, n))
+    cs, rotations = cl._zero_one_frequencies(100, 0, 200)
+    assert not rotations.flags.writeable and rotations.shape == (100, 200)
+    cl._zero_one_frequencies.cache_clear()
+    assert zero_one_test(x) == first
+    assert np.array_equal(cl._zero_one_frequencies(100, 0, 200)[1], rotations)

@@ -545,3 +545,26 @@ def test_schema_declarations():
             if p.choices is not None:
                 assert len(set(p.choices)) == len(p.choices), name
             assert p.accepted(), name
+
+
+def test_an_edited_config_file_is_read_again(tmp_path):
+    path = tmp_path / "model.yaml"
+    path.write_text(DEFAULT_CONFIG_PATH.read_text())
+    assert read_yaml(path)["load"]["input_torque"] == paper_raw()["load"]["input_torque"]
+    text = DEFAULT_CONFIG_PATH.read_text()
+    raw = yaml.safe_load(text)
+    raw["load"]["input_torque"] = 123.5
+    path.write_text(yaml.safe_dump(raw))
+    assert read_yaml(path)["load"]["input_torque"] == 123.5
+    assert load_config(path)["load"]["input_torque"] == 123.5
+
+
+def test_read_and_overridden_configs_are_independent_copies():
+    first = paper_raw()
+    first["load"]["input_torque"] = -1.0
+    first["extra"] = {"nested": [1, 2]}
+    assert paper_raw()["load"]["input_torque"] != -1.0 and "extra" not in paper_raw()
+    out = apply_overrides(first, ["load.input_torque=7"])
+    out["extra"]["nested"].append(3)
+    assert first["extra"]["nested"] == [1, 2] and first["load"]["input_torque"] == -1.0
+    assert out["load"]["input_torque"] == 7

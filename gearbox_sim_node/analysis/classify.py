@@ -70,6 +70,7 @@ References
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass
 
@@ -134,6 +135,17 @@ def _finite_varying(series: np.ndarray) -> np.ndarray | None:
     return (x - x.min()) / spread
 
 
+@functools.lru_cache(maxsize=16)
+def _zero_one_frequencies(n_c: int, seed: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The 0-1 test's frequencies c and exp(i j c), j = 1..n, (n_c, n): the same for every record of a length,
+    so computed once per length (read-only)."""
+    cs = np.random.default_rng(seed).uniform(math.pi / 5.0, 4.0 * math.pi / 5.0, size=n_c)
+    rotations = np.exp(1j * np.outer(cs, np.arange(1, n + 1)))
+    cs.setflags(write=False)
+    rotations.setflags(write=False)
+    return cs, rotations
+
+
 def zero_one_test(series: np.ndarray, *, n_c: int = 100, seed: int = 0, method: str = "correlation") -> float:
     """Gottwald-Melbourne 0-1 test for chaos of a scalar sequence: K ~ 0 regular, K ~ 1 chaotic.
 
@@ -168,9 +180,8 @@ def zero_one_test(series: np.ndarray, *, n_c: int = 100, seed: int = 0, method: 
         return math.nan
     n = phi.size
     n_cut = max(n // 3, 4)
-    rng = np.random.default_rng(seed)
-    cs = rng.uniform(math.pi / 5.0, 4.0 * math.pi / 5.0, size=n_c)
-    z = np.cumsum(phi * np.exp(1j * np.outer(cs, np.arange(1, n + 1))), axis=1)   # p + i q, (n_c, N)
+    cs, rotations = _zero_one_frequencies(n_c, seed, n)
+    z = np.cumsum(phi * rotations, axis=1)                                         # p + i q, (n_c, N)
     # sum_{j=0}^{N-1-lag} |z[j+lag] - z[j]|^2 = A(lag) + B(lag) - 2 Re C(lag), C by FFT autocorrelation
     a2 = np.abs(z) ** 2
     cum = np.concatenate([np.zeros((n_c, 1)), np.cumsum(a2, axis=1)], axis=1)     # cum[:, k] = sum_{j<k}
@@ -457,12 +468,15 @@ def _cached(cache: dict | None, test, series: np.ndarray) -> float:
 
 
 def classify_points(points: np.ndarray, *, max_period: int = 16, rel_tol: float = 1e-3,
-                    scale: float | np.ndarray | None = None, cache: dict | None = None) -> Classification:
+                    scale: float | np.ndarray | None = None, cache: dict | None = None,
+                    second_opinion: bool = True) -> Classification:
     """Classify one step's Poincaré points ((m,) or (m, d): one row per mesh period, one column per channel).
 
     ``scale``: normalising scale, a scalar for every column or one value per column, in the units of the
     points; None takes each column's spread floored at :data:`MAGNITUDE_FLOOR` times its largest magnitude.
     ``cache``: a dict shared by calls on the same points (at other tolerances) to compute the chaos tests once.
+    ``second_opinion=False`` skips the Lyapunov estimate where the 0-1 test alone decides (``lyapunov`` is then
+    None): the same motion for about half the cost of a chaotic step, for callers that keep only the motion.
     The tolerance is ``rel_tol * scale``; rules, thresholds and minimum lengths are in the module docstring.
     Rows with a non-finite value are dropped first. The points should be the steady state (transients
     discarded): period-n requires the recurrence at every k.
@@ -507,17 +521,20 @@ def classify_points(points: np.ndarray, *, max_period: int = 16, rel_tol: float 
 
     cols = [k for k in range(pts.shape[1]) if np.ptp(z[:, k]) > eps]
     ks = [v for v in (_cached(cache, zero_one_test, pts[:, k]) for k in cols) if np.isfinite(v)]
-    ls = [v for v in (_cached(cache, largest_lyapunov, pts[:, k]) for k in cols) if np.isfinite(v)]
     kval = float(np.median(ks)) if ks else math.nan
+    k_vote = None
+    if ks:
+        k_vote = "chaotic" if kval >= K_CHAOTIC else "quasi-periodic" if kval <= K_REGULAR else None
+    skip_lyapunov = k_vote is not None and not second_opinion
+    ls = [] if skip_lyapunov else \
+        [v for v in (_cached(cache, largest_lyapunov, pts[:, k]) for k in cols) if np.isfinite(v)]
     lyap = float(np.median(ls)) if ls else None
 
     k_txt = (f"0-1 test K = {kval:.2f}" if ks
              else f"0-1 test not computed ({m} < {MIN_POINTS_ZERO_ONE} points)")
     l_txt = (f"largest Lyapunov exponent {lyap:+.3f}/iterate" if ls
+             else "Lyapunov exponent not computed (not asked for a second opinion)" if skip_lyapunov
              else f"Lyapunov exponent not estimated ({m} < {MIN_POINTS_LYAPUNOV} points)")
-    k_vote = None
-    if ks:
-        k_vote = "chaotic" if kval >= K_CHAOTIC else "quasi-periodic" if kval <= K_REGULAR else None
     l_vote = None if lyap is None else ("chaotic" if lyap > LAMBDA_CHAOTIC else "quasi-periodic")
 
     if k_vote is not None:

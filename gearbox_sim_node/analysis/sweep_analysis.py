@@ -65,12 +65,13 @@ def recorded_step_points(rec: Recording) -> list[StepPoints]:
 
 
 def classify_steps(steps: list[StepPoints], parameter: str, unit: str, rel_tol: float = SWEEP_REL_TOL,
-                   file: str | None = None, case: str | None = None, cache: dict | None = None) -> dict:
+                   file: str | None = None, case: str | None = None, cache: dict | None = None,
+                   second_opinion: bool = True) -> dict:
     """Per step: value, speed, motion, period and the evidence; and the parameter intervals of each motion.
-    ``cache``: shared by calls that classify the same steps at other tolerances (see classify_points)."""
+    ``cache`` and ``second_opinion``: see classify_points."""
     rows = []
     for s in steps:
-        c = classify_points(s.points, rel_tol=rel_tol, scale=s.scale, cache=cache)
+        c = classify_points(s.points, rel_tol=rel_tol, scale=s.scale, cache=cache, second_opinion=second_opinion)
         rows.append({"step": s.step, parameter: s.value, "speed_rpm": s.speed_rpm, "motion": motion_label(c),
                      **{k: val for k, val in c.as_dict().items() if k != "motion"}})
     return {"file": file, "case": case, "parameter": parameter, "unit": unit, "rel_tol": rel_tol,

@@ -9,6 +9,7 @@ package (the model, the CLI, the ROS node's parameter descriptors) reads paramet
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import re
 from dataclasses import dataclass
@@ -375,10 +376,30 @@ def parse_override(text: str) -> tuple[str, str, Any]:
     return section, key, value
 
 
+@functools.lru_cache(maxsize=32)
+def _parsed_yaml(path: str, mtime_ns: int, size: int):
+    # Keyed by the file's modification time and size as well, so that an edited file is read again; the
+    # calibration loads the same config for each of its thousands of tasks.
+    return yaml_load(Path(path).read_text())
+
+
+_SCALARS = (str, int, float, bool, type(None))
+
+
+def _copy_value(value):
+    """A copy of one section (or value) of a raw config: a config is scalars in a mapping of sections, which
+    copy faster this way than by deepcopy (a sweep copies its config at every step); anything else is deep-copied."""
+    if isinstance(value, _SCALARS):
+        return value
+    if type(value) is dict:
+        return {k: _copy_value(v) for k, v in value.items()}
+    return copy.deepcopy(value)
+
+
 def apply_overrides(raw: Mapping[str, Any], overrides: Iterable[str | tuple[str, Any]] | Mapping[str, Any]):
     """Return a copy of ``raw`` with overrides applied. Overrides are ``"a.b=v"`` strings, ``("a.b", v)`` pairs
     or a ``{"a.b": v}`` mapping."""
-    cfg = copy.deepcopy(dict(raw))
+    cfg = {section: _copy_value(values) for section, values in raw.items()}
     if isinstance(overrides, str):
         overrides = [overrides]
     items = overrides.items() if isinstance(overrides, Mapping) else overrides
@@ -399,7 +420,8 @@ def read_yaml(path: str | Path) -> dict:
     if not path.is_file():
         raise ConfigError(f"config file not found: {path}")
     try:
-        data = yaml_load(path.read_text())
+        stat = path.stat()
+        data = _copy_value(_parsed_yaml(str(path.resolve()), stat.st_mtime_ns, stat.st_size))
     except yaml.YAMLError as exc:
         raise ConfigError(f"config file {path} is not valid YAML: {' '.join(str(exc).split())}") from None
     except UnicodeDecodeError:

@@ -202,7 +202,10 @@ def run_task(task: Task, config_path=None, base_overrides=(), stop=None) -> dict
     paper.run_in_process(study, task.settings.settle_periods, task.settings.record_periods, config_path, overrides,
                          stop=stop, classify=False)
     cache: dict = {}
-    res = {f"{tol:g}": _slim(paper.classified([study], tol, cache)[study.key]) for tol in TOLERANCES}
+    # The task file keeps only the motions, which the Lyapunov estimate changes only where the 0-1 test is
+    # undecided: it is computed there alone.
+    res = {f"{tol:g}": _slim(paper.classified([study], tol, cache, second_opinion=False)[study.key])
+           for tol in TOLERANCES}
     return {"id": task.id, "results": res, "dte_peak": paper.dte_peak(study), "wall_s": time.perf_counter() - t0}
 
 

@@ -275,10 +275,11 @@ def dte_peak(study: Study) -> float:
     return float(max(np.max(np.abs(s.points[:, i])) for s in study.steps if len(s.points)))
 
 
-def classified(studies_: list[Study], rel_tol: float, cache: dict | None = None) -> dict:
-    """Each study's classification at ``rel_tol``, by key (``cache``: see classify_steps)."""
+def classified(studies_: list[Study], rel_tol: float, cache: dict | None = None,
+               second_opinion: bool = True) -> dict:
+    """Each study's classification at ``rel_tol``, by key (``cache``, ``second_opinion``: see classify_points)."""
     return {st.key: classify_steps(st.steps, st.parameter, SWEEP_PARAMETERS[st.parameter][2], rel_tol,
-                                   cache=cache) for st in studies_}
+                                   cache=cache, second_opinion=second_opinion) for st in studies_}
 
 
 def evaluate(sweeps: list[Study], points: dict[str, list[Study]], rel_tol: float = SWEEP_REL_TOL) -> list:
