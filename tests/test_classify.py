@@ -303,6 +303,9 @@ def test_the_0_1_test_frequencies_are_reused_unchanged_across_records():
         zero_one_test(logistic(4.0, n))
     cs, rotations = cl._zero_one_frequencies(100, 0, 200)
     assert not rotations.flags.writeable and rotations.shape == (100, 200)
-    cl._zero_one_frequencies.cache_clear()
+    cl._cached_zero_one_frequencies.cache_clear()
     assert zero_one_test(x) == first
     assert np.array_equal(cl._zero_one_frequencies(100, 0, 200)[1], rotations)
+    long = cl.ZERO_ONE_CACHED_POINTS + 1                       # drawn afresh: the same frequencies, not kept
+    assert np.array_equal(cl._zero_one_frequencies(100, 0, long)[0], cs)
+    assert cl._cached_zero_one_frequencies.cache_info().currsize == 1

@@ -135,15 +135,27 @@ def _finite_varying(series: np.ndarray) -> np.ndarray | None:
     return (x - x.min()) / spread
 
 
-@functools.lru_cache(maxsize=16)
+#: Records up to this many points (a sweep step's are 100-600) keep the 0-1 test's frequencies between calls.
+ZERO_ONE_CACHED_POINTS = 1000
+
+
 def _zero_one_frequencies(n_c: int, seed: int, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """The 0-1 test's frequencies c and exp(i j c), j = 1..n, (n_c, n): the same for every record of a length,
-    so computed once per length (read-only)."""
+    """The 0-1 test's frequencies c and exp(i j c), j = 1..n, (n_c, n), read-only: the same for every record of
+    a length, so kept for the short records that a sweep classifies by the thousand (at most a few MB)."""
+    if n <= ZERO_ONE_CACHED_POINTS:
+        return _cached_zero_one_frequencies(n_c, seed, n)
+    return _draw_zero_one_frequencies(n_c, seed, n)
+
+
+def _draw_zero_one_frequencies(n_c: int, seed: int, n: int) -> tuple[np.ndarray, np.ndarray]:
     cs = np.random.default_rng(seed).uniform(math.pi / 5.0, 4.0 * math.pi / 5.0, size=n_c)
     rotations = np.exp(1j * np.outer(cs, np.arange(1, n + 1)))
     cs.setflags(write=False)
     rotations.setflags(write=False)
     return cs, rotations
+
+
+_cached_zero_one_frequencies = functools.lru_cache(maxsize=8)(_draw_zero_one_frequencies)
 
 
 def zero_one_test(series: np.ndarray, *, n_c: int = 100, seed: int = 0, method: str = "correlation") -> float:
