@@ -549,9 +549,9 @@ def test_schema_declarations():
 
 def test_an_edited_config_file_is_read_again(tmp_path):
     path = tmp_path / "model.yaml"
-    path.write_text(DEFAULT_CONFIG_PATH.read_text())
-    assert read_yaml(path)["load"]["input_torque"] == paper_raw()["load"]["input_torque"]
     text = DEFAULT_CONFIG_PATH.read_text()
+    path.write_text(text)
+    assert read_yaml(path)["load"]["input_torque"] == paper_raw()["load"]["input_torque"]
     raw = yaml.safe_load(text)
     raw["load"]["input_torque"] = 123.5
     path.write_text(yaml.safe_dump(raw))
