@@ -321,8 +321,13 @@ def test_replay_republishes_the_same_bytes(live, tmp_path):
                               "--wait-subscribers", "1"], env=env, capture_output=True, text=True, timeout=120)
         assert out.returncode == 0, out.stderr
         log_times = sorted({t for _, t, _ in reader.messages()})
-        watcher.wait_for(lambda: all(watcher.count(t) >= len(v) for t, v in recorded.items())
-                         and watcher.count("/clock") >= len(log_times), 20, "every replayed message")
+        expected = {t: len(v) for t, v in recorded.items()} | {"/clock": len(log_times)}
+        try:
+            watcher.wait_for(lambda: all(watcher.count(t) >= n for t, n in expected.items()), 20,
+                             "every replayed message")
+        except AssertionError as e:
+            short = {t: f"{watcher.count(t)}/{n}" for t, n in expected.items() if watcher.count(t) < n}
+            raise AssertionError(f"{e}; received/recorded where short: {short}; replay said: {out.stdout}") from None
         for topic, msgs in recorded.items():
             # DDS delivers the CDR payload padded with zeros to a multiple of 4 bytes; nothing else may differ
             assert watcher.raw(topic) == [m + b"\0" * (-len(m) % 4) for m in msgs], topic

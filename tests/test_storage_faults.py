@@ -374,6 +374,31 @@ class VirtualWall:
         self.t += s
 
 
+def test_replay_waits_for_acknowledgements_within_one_budget_and_names_the_late_topics():
+    """At its end replay waits until each reliable publisher's messages are acknowledged: one time budget for all
+    of them (a publisher that never gets its acknowledgements uses up the rest, the next is only checked), and the
+    topics not acknowledged in time are named."""
+    from gearbox_sim_node.ros.replay import wait_until_acknowledged
+
+    wall = VirtualWall()
+
+    class Publisher:
+        def __init__(self, topic_name, acked_after_s):
+            self.topic_name, self.acked_after_s, self.given_s = topic_name, acked_after_s, None
+
+        def wait_for_all_acked(self, timeout):
+            self.given_s = timeout.nanoseconds * 1e-9
+            waited = min(self.acked_after_s, self.given_s)
+            wall.sleep(waited)
+            return self.acked_after_s <= self.given_s
+
+    pubs = [Publisher("/a", 0.5), Publisher("/b", float("inf")), Publisher("/c", 0.0), Publisher("/d", 0.1)]
+    assert wait_until_acknowledged(pubs, 3.0, now=wall.now) == ["/b", "/d"]
+    assert [p.given_s for p in pubs] == pytest.approx([3.0, 2.5, 0.0, 0.0])
+    assert wall.now() - 100.0 == pytest.approx(3.0)
+    assert wait_until_acknowledged([Publisher("/a", 0.0)], 1.0, now=wall.now) == []
+
+
 @pytest.mark.parametrize("given", [0, 1, -1])  # the first part, one in the middle, the last
 def test_replay_plays_a_split_set_as_one_on_one_timeline(whole_and_split, given):
     """What replay publishes of a split sweep, given any part: every message of every part (the markers those of

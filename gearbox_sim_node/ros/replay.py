@@ -22,6 +22,7 @@ import warnings
 
 import rclpy
 import yaml
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -32,6 +33,7 @@ from ..record.topics import check_namespace
 from . import messages as mb
 
 CLOCK_TOPIC = "/clock"
+CLOCK_HISTORY_DEPTH = 100
 
 
 def recorded_qos(qos_yaml: str) -> QoSProfile:
@@ -78,6 +80,19 @@ def play(messages, publish, publish_clock=None, rate: float = 1.0, sleep=time.sl
     return count
 
 
+def wait_until_acknowledged(publishers, timeout_s: float, now=time.monotonic) -> list[str]:
+    """Wait (up to ``timeout_s`` in all) until every reliable publisher's messages are acknowledged by all of its
+    matched subscribers, so that nothing still being resent is dropped when the publishers go. Returns the topics
+    that were not acknowledged in time (a best-effort publisher or one without subscribers never waits)."""
+    end = now() + timeout_s
+    late = []
+    for pub in publishers:
+        left_s = max(end - now(), 0.0)
+        if not pub.wait_for_all_acked(Duration(nanoseconds=int(left_s * 1e9))):
+            late.append(pub.topic_name)
+    return late
+
+
 def replay(path, rate: float = 1.0, clock: bool = True, wait_subscribers: int = 0, wait_timeout_s: float = 10.0,
            namespace: str | None = None, allow_truncated: bool = False, log=print,
            warn=lambda text: print(f"gearbox-sim: warning: {text}", file=sys.stderr)) -> int:
@@ -112,7 +127,9 @@ def replay(path, rate: float = 1.0, clock: bool = True, wait_subscribers: int = 
                 for topic, info in reader.topics.items()}
         clock_pub = None
         if clock and CLOCK_TOPIC not in names.values():
-            clock_pub = node.create_publisher(message_class("rosgraph_msgs/msg/Clock"), CLOCK_TOPIC, 10)
+            # reliable and deep enough that a subscriber whose side of discovery completes late is resent the ticks
+            clock_pub = node.create_publisher(message_class("rosgraph_msgs/msg/Clock"), CLOCK_TOPIC,
+                                              CLOCK_HISTORY_DEPTH)
         if wait_subscribers > 0:
             end = time.monotonic() + wait_timeout_s
             waited = [*pubs.values(), *([clock_pub] if clock_pub is not None else [])]  # the clock's too
@@ -130,7 +147,11 @@ def replay(path, rate: float = 1.0, clock: bool = True, wait_subscribers: int = 
 
         play(reader.messages(), publish, None if clock_pub is None else
              (lambda t_ns: clock_pub.publish(mb.clock_message(t_ns))), rate)
-        time.sleep(1.0)  # let the middleware deliver (and resend) the last messages before the publishers go
+        waited = [*pubs.values(), *([clock_pub] if clock_pub is not None else [])]
+        unacked = wait_until_acknowledged(waited, max(wait_timeout_s, 1.0))
+        if unacked:
+            warn(f"{len(unacked)} topic(s) not acknowledged by every subscriber within "
+                 f"{max(wait_timeout_s, 1.0):g} s: {', '.join(sorted(unacked))}")
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
