@@ -243,13 +243,15 @@ def _crossing_fraction(g_start, g_end):
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
-def _event_correction(table, theta, step, jump, slope, rows, r0, r1, c0, c1, c2, eta, eta_dot, ring, k):
+def _event_correction(table, theta, step, jump, slope, rows, r0, r1, c0, c1, c2, eta, eta_dot, ring, k, kp,
+                      move_last):
     """A contact event inside a step, at its fraction ``theta``: the generalised force that the step left out,
     dQ(t') = -(jump + slope t') d on the direction d = c0 row r0 + c1 row r0+1 + c2 row r1 (t': time since the
     event), acted over the last (1 - theta) h. Its response at the step's end is added to the state, and the
-    step's explicit modal force (ring[k], the history the next step extrapolates) is moved onto the new law by
-    dQ(-theta h). table[j] = (G0x, G1x, G0v, G1v)(j h / J): propagator columns of a force g0 + g1 s over that
-    length, interpolated linearly in between."""
+    explicit modal forces that the next steps extrapolate are moved onto the new law: the step's own (ring[k])
+    by dQ(-theta h) and, with ``move_last``, the last step's (ring[kp]) by dQ(-(theta + 1) h), so that the
+    extrapolation stays third order after the event. table[j] = (G0x, G1x, G0v, G1v)(j h / J): propagator
+    columns of a force g0 + g1 s over that length, interpolated linearly in between."""
     n = table.shape[0] - 1
     tau = (1.0 - theta) * step
     x = (1.0 - theta) * n
@@ -257,6 +259,7 @@ def _event_correction(table, theta, step, jump, slope, rows, r0, r1, c0, c1, c2,
     w = x - j
     ramp = slope * tau
     back = jump - slope * theta * step
+    back_last = jump - slope * (theta + 1.0) * step
     for i in range(eta.shape[0]):
         dg = -(c0 * rows[r0, i] + c1 * rows[r0 + 1, i] + c2 * rows[r1, i])
         g0x = (1.0 - w) * table[j, 0, i] + w * table[j + 1, 0, i]
@@ -266,6 +269,8 @@ def _event_correction(table, theta, step, jump, slope, rows, r0, r1, c0, c1, c2,
         eta[i] += (g0x * jump + g1x * ramp) * dg
         eta_dot[i] += (g0v * jump + g1v * ramp) * dg
         ring[k, i] += back * dg
+        if move_last:
+            ring[kp, i] += back_last * dg
 
 
 # The step loop is one function: its helpers are inlined (numba IR) so that nothing is passed through a call per
@@ -541,18 +546,18 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                 n_inside += abs(y[Y_BEARING + j]) < bcl[j]
             if event or not events:
                 break
-            # Contact events: a contact that began or ended inside this step. The step ran with the law of its
-            # start throughout. The contact's elastic force is continuous at the event and its damping force
-            # jumps there; the force that the step left out (or put in wrongly) is taken as that jump plus the
-            # elastic force's slope, from the crossing fraction theta (where the gap, interpolated along the
-            # step, is zero) to the step's end. Its response is added to the state and this step's force is
-            # moved onto the new law, so that the next step extrapolates the right history (at second order: the
-            # history before it is not moved). Left alone, each event costs O(h) and the Poincare points
-            # converge at first order in h. Done here, before this step's strobe, so that the strobe
-            # interpolates to the corrected end. A jump across the whole backlash within one step is left alone,
-            # and with no backlash the separated state is the single point delta = 0: no event. (Written out
-            # rather than as a helper: an inlined call with array arguments costs atomic reference-count
-            # updates on each of them.)
+            # Contact events: a contact that began or ended inside this step. The step ran with the law of its start
+            # throughout. The contact's elastic force is continuous at the event and its damping force jumps there; the
+            # force that the step left out (or put in wrongly) is taken as that jump plus the elastic force's slope,
+            # from the crossing fraction theta (where the gap, interpolated along the step, is zero) to the step's end.
+            # Its response is added to the state, and this step's force and the last one's are moved onto the new law,
+            # so that the next steps extrapolate the right history at third order (with only this step's moved, the step
+            # after an event is second order, and where contacts change every few steps, as the bearings' in their
+            # clearances do, so is the scheme). Left alone, each event costs O(h) and the Poincare points converge at
+            # first order in h. Done here, before this step's strobe, so that the strobe interpolates to the corrected
+            # end. A jump across the whole backlash within one step is left alone, and with no backlash the separated
+            # state is the single point delta = 0: no event. (Written out rather than as a helper: an inlined call with
+            # array arguments costs atomic reference-count updates on each of them.)
             if diag[D_STATE] != cp[0] and diag[D_STATE] * cp[0] == 0.0 and cp[3] > 0.0:
                 s_new = diag[D_STATE]
                 s_old = cp[0]
@@ -564,7 +569,7 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                 came = abs(s_new) - abs(s_old)  # +1: contact began, -1: it ended
                 _event_correction(event_table, theta, step, came * mp[P_C_MESH] * rate,
                                   came * diag[D_STIFFNESS] * rate, rows, Y_A, Y_C, diag[D_COS_PHI], diag[D_SIN_PHI],
-                                  1.0, eta, eta_dot, ring, cur)
+                                  1.0, eta, eta_dot, ring, cur, prev, history > 0)
                 event = True
             if n_inside > 0 or prev_inside > 0:
                 for j in range(12):
@@ -578,12 +583,12 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
                         for i in range(nm):
                             rate += rows[r, i] * eta_dot[i]
                         _event_correction(event_table, theta, step, came * bc[j] * rate, came * bk[j] * rate,
-                                          rows, r, r, 1.0, 0.0, 0.0, eta, eta_dot, ring, cur)
+                                          rows, r, r, 1.0, 0.0, 0.0, eta, eta_dot, ring, cur, prev, history > 0)
                         event = True
             if not event:
                 break
         omega_law = omega_m
-        history = min(history + 1, 1 if event else 2)  # after an event only this step's force was moved
+        history = min(history + 1, 2)  # an event moved this step's and the last one's forces onto the new law
         cur, prev, prev2 = prev2, cur, prev
         if strobe_here:
             # Poincare strobe inside the step: cubic Hermite on (eta, eta') in the step fraction theta.
