@@ -62,7 +62,8 @@ load:
   input_torque: 1.392           # not given: N m on the pinion; the wheel carries the matching load torque.
                                 # Calibrated with mesh.damping_ratio and shafts.rayleigh_damping_ratio by
                                 # gearbox-sim calibrate (docs/paper_calibration.md): the best of 168 pre-screened
-                                # and 6 fully studied points, 13 of the paper's 24 claims agreed.
+                                # and 6 fully studied points, 13 of the paper's 24 claims agreed on the solver of
+                                # that search, 12 on the current one (docs/paper_reproduction.md).
                                 # The former defaults: msg_configs/paper_10Nm.yaml (10.15 N m, 11 of 24) and
                                 # msg_configs/paper_100Nm.yaml (100 N m, 9 of 24).
   speed_rpm: 4000.0             # pinion speed of a single run
@@ -70,12 +71,13 @@ load:
 
 solver:
   sample_rate_hz: 20000.0       # output samples per second of simulated time
-  substeps: 8                   # integration steps per output sample (step = 1/(sample_rate*substeps) = 6.25 us):
-                                # the coarsest step whose Poincare error stays under 0.3 % of the DTE p-p and whose
-                                # sweeps classify as a 4x finer step's on 95 % of the steps (docs/solver.md)
+  substeps: 4                   # integration steps per output sample (step = 1/(sample_rate*substeps) = 12.5 us):
+                                # the coarsest step whose Poincare error stays under 0.3 % of the DTE p-p up to
+                                # 8000 r/min and whose sweeps classify as a 4x finer step's on 95 % of the steps
+                                # (docs/solver.md); above 8000 r/min set 8 for that accuracy
   modal_cutoff_hz: 20000.0      # keep the linear modes below this frequency...
   implicit_bearings: false      # a separated mesh runs implicitly, a bearing in its clearance explicitly (faster
-                                # and as accurate at this step; the paper's studies at 3.1 us set it true)
+                                # and more accurate at this step; the paper's studies at 3.1 us set it true)
   static_correction: true       # ...plus the truncated modes' static share (16 Ritz vectors, docs/solver.md)
   max_displacement: 1.0e-3      # m; any nonlinear DOF beyond this is reported as a numerical blow-up
 

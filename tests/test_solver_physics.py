@@ -313,8 +313,8 @@ def test_stiff_bearing_damping_stays_stable_with_the_static_correction():
 def test_the_default_step_keeps_the_poincare_error_under_0_3_percent_in_the_impacting_default(speed_rpm):
     """At the calibrated default the teeth part in every mesh period; the default step's strobes stay within 0.3 %
     of the DTE's peak-to-peak of the same basis at 80 substeps over the bench's horizon (0.0066 s of mesh
-    periods from the static equilibrium). 10 us (5 substeps) leaves 0.79 % at 8000 r/min, so a coarser default
-    fails this."""
+    periods from the static equilibrium). The default 12.5 us leaves 0.28 % at 8000 r/min and 16.7 us (3 substeps)
+    0.66 %, so a coarser default fails this."""
     model = GearboxModel(load_config())
     n = max(4, int(round(0.0066 * model.geometry.mesh_frequency_hz(speed_rpm))))
     fine = Simulator(model, speed_rpm=speed_rpm, substeps=80).run_mesh_periods(n + 0.5)
