@@ -158,8 +158,8 @@ def test_undamped_impacting_energy_is_conserved(case):
             assert separated > 100  # the backlash is really crossed
             worst_by_kick.append(worst)
         drifts.append(float(np.median(worst_by_kick)))
-    # Measured (medians over the seven kicks): tooth_only 0.21 % / 0.0067 %, uncoupled 2.5 % / 0.062 % (impacts
-    # at the bearings too), single kicks 0.06-0.93 % / 0.001-0.038 % and 0.9-8.5 % / 0.025-0.26 %. The error is
+    # Measured (medians over the seven kicks): tooth_only 0.25 % / 0.006 %, uncoupled 2.0 % / 0.068 % (impacts
+    # at the bearings too; explicit bearings 15 % / 0.84 %). The error is
     # made at the contact transitions inside a step; with the events corrected it falls 30-40 fold per fourfold
     # refinement (before the correction: 4-30 fold).
     assert drifts[0] < 5e-2, drifts
