@@ -130,10 +130,10 @@ def replay(path, rate: float = 1.0, clock: bool = True, wait_subscribers: int = 
             # reliable and deep enough that a subscriber whose side of discovery completes late is resent the ticks
             clock_pub = node.create_publisher(message_class("rosgraph_msgs/msg/Clock"), CLOCK_TOPIC,
                                               CLOCK_HISTORY_DEPTH)
+        publishers = [*pubs.values(), *([clock_pub] if clock_pub is not None else [])]  # the clock's too
         if wait_subscribers > 0:
             end = time.monotonic() + wait_timeout_s
-            waited = [*pubs.values(), *([clock_pub] if clock_pub is not None else [])]  # the clock's too
-            while time.monotonic() < end and any(p.get_subscription_count() < wait_subscribers for p in waited):
+            while time.monotonic() < end and any(p.get_subscription_count() < wait_subscribers for p in publishers):
                 time.sleep(0.05)
         if log:
             parts = f" in {len(reader.parts)} parts" if len(reader.parts) > 1 else ""
@@ -147,11 +147,11 @@ def replay(path, rate: float = 1.0, clock: bool = True, wait_subscribers: int = 
 
         play(reader.messages(), publish, None if clock_pub is None else
              (lambda t_ns: clock_pub.publish(mb.clock_message(t_ns))), rate)
-        waited = [*pubs.values(), *([clock_pub] if clock_pub is not None else [])]
-        unacked = wait_until_acknowledged(waited, max(wait_timeout_s, 1.0))
+        ack_timeout_s = max(wait_timeout_s, 1.0)
+        unacked = wait_until_acknowledged(publishers, ack_timeout_s)
         if unacked:
             warn(f"{len(unacked)} topic(s) not acknowledged by every subscriber within "
-                 f"{max(wait_timeout_s, 1.0):g} s: {', '.join(sorted(unacked))}")
+                 f"{ack_timeout_s:g} s: {', '.join(sorted(unacked))}")
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
