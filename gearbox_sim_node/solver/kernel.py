@@ -278,9 +278,12 @@ def _event_correction(table, theta, step, jump, slope, rows, r0, r1, c0, c1, c2,
 # for the time per step; see docs/performance.md for how to measure it). "nnan" and "ninf" stay off, so the
 # blow-up check still sees non-finite values; outputs move by ~1e-11 of their range (rounding order).
 STEP_FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
+# The step loop is compiled without numba's reference counting (``_nrt=False``): it allocates nothing, and with
+# the counting on, each inlined helper's array arguments cost an atomic increment and decrement per call, which
+# the compiler's pruning leaves in wherever the helper has a loop. run_chunk allocates the scratch and calls it.
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=STEP_FASTMATH)  # nogil: the node records meanwhile
+@njit(cache=True, nogil=True, error_model="numpy")  # nogil: the node records meanwhile
 def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_end_rpm,
               rows, vrows, trows, irows, W, implicit, events, eta, eta_dot, ge_prev, ge_prev2, y_prev, kappa_prev,
               clock, E, G, event_table, g_static,
@@ -316,9 +319,9 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     Returns (status, projection row or -1, time of failure)."""
     nm = eta.shape[0]
     n_imp = irows.shape[0]
-    # Scratch: allocated here, so that LLVM knows that nothing else aliases it (arrays passed in, even slices of
-    # one workspace, are slower per step). The state written at every step is kept in such local copies too and
-    # handed back at the end.
+    # Scratch: allocated here, so that LLVM (which inlines the step loop here) knows that nothing else aliases it
+    # (arrays passed in, even slices of one workspace, are slower per step). The state written at every step is
+    # kept in such local copies too and handed back at the end.
     y = np.empty(N_PROJ)
     yd = np.empty(N_PROJ)
     Q = np.zeros(N_PROJ)
@@ -332,8 +335,6 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     fss = np.zeros(N_FAULT_STATE)
     fs[S_STIFFNESS_FACTOR] = 1.0
     fss[S_STIFFNESS_FACTOR] = 1.0
-    hunting = fp[F_HUNTING]
-    periods = clock[4]
     gi = np.zeros(nm)
     gim = np.zeros(nm)
     ring = np.empty((3, nm))  # explicit modal forces of the last three steps (rows rotate: cur, prev, prev2)
@@ -367,6 +368,27 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     for c in range(n_imp):
         kappa[c] = kappa_prev[c]
         bearings_implicit |= c > 0 and kappa_prev[c] != 0.0
+    return _step_loop(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_end_rpm,
+                      rows, vrows, trows, irows, W, implicit, events, eta, eta_dot, ge_prev, ge_prev2, y_prev,
+                      kappa_prev, clock, E, G, event_table, g_static, mp, table, bk, bc, bcl, bound, faulty, fp,
+                      out, strobe_out, capture, captured,
+                      y, yd, Q, diag, ys, yds, Qs, diags, tors, fs, fss, gi, gim, ring, corr, eta0, eta_dot0, ei,
+                      edi, zm, z, zend, kappa, rhs, A, act, yp, cp, eta_state, eta_dot_state, bearings_implicit)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=STEP_FASTMATH, _nrt=False)
+def _step_loop(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_end_rpm,
+               rows, vrows, trows, irows, W, implicit, events, eta, eta_dot, ge_prev, ge_prev2, y_prev, kappa_prev,
+               clock, E, G, event_table, g_static, mp, table, bk, bc, bcl, bound, faulty, fp,
+               out, strobe_out, capture, captured,
+               y, yd, Q, diag, ys, yds, Qs, diags, tors, fs, fss, gi, gim, ring, corr, eta0, eta_dot0, ei, edi, zm,
+               z, zend, kappa, rhs, A, act, yp, cp, eta_state, eta_dot_state, bearings_implicit):
+    """run_chunk's step loop, over the scratch it allocated (the local copies eta, eta_dot, yp and the ring of
+    modal forces hold the state; eta_state and eta_dot_state are the caller's arrays, written at the end)."""
+    nm = eta.shape[0]
+    n_imp = irows.shape[0]
+    hunting = fp[F_HUNTING]
+    periods = clock[4]
     cphi0 = mp[P_COS_PHI0]
     sphi0 = mp[P_SIN_PHI0]
     n_steps = n_samples * substeps
@@ -556,8 +578,7 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
             # clearances do, so is the scheme). Left alone, each event costs O(h) and the Poincare points converge at
             # first order in h. Done here, before this step's strobe, so that the strobe interpolates to the corrected
             # end. A jump across the whole backlash within one step is left alone, and with no backlash the separated
-            # state is the single point delta = 0: no event. (Written out rather than as a helper: an inlined call with
-            # array arguments costs atomic reference-count updates on each of them.)
+            # state is the single point delta = 0: no event.
             if diag[D_STATE] != cp[0] and diag[D_STATE] * cp[0] == 0.0 and cp[3] > 0.0:
                 s_new = diag[D_STATE]
                 s_old = cp[0]
@@ -647,3 +668,4 @@ def _kernel_sources() -> list[str]:
 
 
 drop_stale_cache(run_chunk, _kernel_sources())
+drop_stale_cache(_step_loop, _kernel_sources())
