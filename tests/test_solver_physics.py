@@ -159,9 +159,9 @@ def test_undamped_impacting_energy_is_conserved(case):
             worst_by_kick.append(worst)
         drifts.append(float(np.median(worst_by_kick)))
     # Measured (medians over the seven kicks): tooth_only 0.25 % / 0.006 %, uncoupled 2.0 % / 0.068 % (impacts
-    # at the bearings too; explicit bearings 15 % / 0.84 %). The error is
-    # made at the contact transitions inside a step; with the events corrected it falls 30-40 fold per fourfold
-    # refinement (before the correction: 4-30 fold).
+    # at the bearings too; explicit bearings 15 % / 0.84 %). The error is made at the contact transitions inside a
+    # step; with the events corrected it falls 30-40 fold per fourfold refinement (before the correction: 4-30
+    # fold).
     assert drifts[0] < 5e-2, drifts
     assert drifts[1] < 1e-3, drifts
     assert drifts[1] < drifts[0] / 16, drifts
