@@ -32,10 +32,10 @@ mesh:                           # paper section 3.1
   stiffness_amplitude: 6.0e7    # N/m, (max - min)/2 of the waveform
   stiffness_waveform: helical   # harmonic | rectangular | helical (contact-line length, Cai-type)
   stiffness_scale: 1.0          # s of section 4.3: K_m = s K_m(t)
-  damping_ratio: 0.055          # not given: c_m = 2 xi sqrt(k_m m_e); calibrated (see load.input_torque)
+  damping_ratio: 0.025          # not given: c_m = 2 xi sqrt(k_m m_e); calibrated (see load.input_torque)
   half_backlash: 6.0e-6         # b0; the paper's "12 um" tooth backlash is 2 b0
   te_amplitude: 14.1e-6         # e_m of Eq. 5
-  te_phase: 0.0                 # phi_1 of Eq. 5, rad
+  te_phase: 2.356194490192345   # phi_1 of Eq. 5, rad: not given; 135 deg, calibrated (see load.input_torque)
 
 shafts:                         # paper Table 2, two identical shafts
   length: 0.1
@@ -60,11 +60,11 @@ bearings:                       # paper Table 3, four identical bearings
 
 load:
   input_torque: 1.392           # not given: N m on the pinion; the wheel carries the matching load torque.
-                                # Calibrated with mesh.damping_ratio and shafts.rayleigh_damping_ratio by
-                                # gearbox-sim calibrate (docs/paper_calibration.md): the best of 168 pre-screened
-                                # and 6 fully studied points, 13 of the paper's 24 claims agreed on the solver of
-                                # that search, 12 on the current one (docs/paper_reproduction.md).
-                                # The former defaults: msg_configs/paper_10Nm.yaml (10.15 N m, 11 of 24) and
+                                # Calibrated with mesh.damping_ratio, shafts.rayleigh_damping_ratio and
+                                # mesh.te_phase by gearbox-sim calibrate (docs/paper_calibration.md): the best of
+                                # 248 pre-screened and 6 fully studied points, 15 of the paper's 24 claims agreed
+                                # (2 of them borderline). The former defaults: xi 0.055 at phase 0 (13 of 24),
+                                # msg_configs/paper_10Nm.yaml (10.15 N m, 11 of 24) and
                                 # msg_configs/paper_100Nm.yaml (100 N m, 9 of 24).
   speed_rpm: 4000.0             # pinion speed of a single run
   max_speed_rpm: 10000.0        # commands above this are refused

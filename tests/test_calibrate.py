@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gearbox_sim_node import signals as sg
 from gearbox_sim_node.studies import calibrate as cal
 from gearbox_sim_node.studies import paper
 from gearbox_sim_node.analysis.recording import read_recording
@@ -61,10 +62,84 @@ def test_te_amplitude_sweep_scales_the_forced_response():
     assert ptp[1] > 1.5 * ptp[0]  # linear below separation: the excitation doubles
 
 
+def test_bearing_clearance_sweep_moves_the_loaded_journals_by_the_change():
+    """Outside its clearance a bearing is a linear spring on x - b1 (Eq. 21), and its load is set by statics (the
+    torsion is free, so the mesh force is the torque's): where the journals never enter the clearance (100 N m),
+    a smaller clearance moves each loaded axis of each journal by the change, toward the centre, and leaves the
+    motion otherwise the same. To 1 % of the change: with the bearings' tilt and axial stiffness a shaft is
+    statically indeterminate, so moving its journals moves the load split a little (0.3 % here)."""
+    cfg = load_config(None, ["load.input_torque=100", "model.case=uncoupled"])
+    wide, narrow = (_record_window(cfg, "bearing_clearance_um", [v], speed=2000.0, settle=100, record=20)[1]
+                    .steps[0].chunk for v in (6.0, 3.0))
+    checked = 0
+    for b in sg.BEARING_NAMES:
+        for axis, clearance in (("x", "radial_clearance"), ("y", "radial_clearance"), ("z", "axial_clearance")):
+            a, n = wide.channel(f"{b}_{axis}"), narrow.channel(f"{b}_{axis}")
+            assert np.min(np.abs(a)) > 6e-6  # never inside the clearance
+            shift = np.sign(np.mean(a)) * 3e-6
+            np.testing.assert_allclose(a - n, shift, atol=1e-2 * abs(shift))
+            checked += 1
+    assert checked == 12
+
+
+def test_mesh_stiffness_amplitude_sweep_scales_the_waveform_about_its_mean():
+    cfg = load_config(None, ["load.input_torque=100", "model.case=tooth_only"])
+    k6, k3 = (_record_window(cfg, "mesh_stiffness_amplitude", [v], speed=2000.0, settle=20, record=10)[1]
+              .steps[0].chunk.channel("mesh_stiffness") for v in (6e7, 3e7))
+    mean = cfg["mesh"]["stiffness_mean"]
+    np.testing.assert_allclose(k3 - mean, 0.5 * (k6 - mean), rtol=1e-9, atol=1e-6 * mean)
+    assert np.ptp(k6) > 0.9 * 2 * 6e7  # the amplitude is (max - min) / 2
+
+
+def test_te_phase_sweep_half_a_period_reverses_the_forced_response():
+    """With a constant mesh stiffness and the teeth in contact (100 N m, below separation) the model is linear and
+    time-invariant under the transmission error: turning its phase by 180 degrees reverses the steady response
+    about the static deflection."""
+    cfg = load_config(None, ["load.input_torque=100", "model.case=tooth_only", "mesh.stiffness_amplitude=0"])
+    c0, c180 = (_record_window(cfg, "te_phase_deg", [v], speed=2000.0, settle=200, record=20)[1].steps[0].chunk
+                for v in (0.0, 180.0))
+    d0, d180 = c0.channel("dte"), c180.channel("dte")
+    assert np.all(c0.channel("contact_state") == 1) and np.all(c180.channel("contact_state") == 1)
+    static = 0.5 * (np.mean(d0) + np.mean(d180))
+    np.testing.assert_allclose(d180 - static, -(d0 - static), atol=2e-3 * np.ptp(d0))
+    assert np.ptp(d0) > 1e-6
+
+
+def test_the_phase_stage_runs_the_grid_at_phase_zero_and_each_point_at_its_phase():
+    """The grid's points carry no phase and run at phi_1 = 0 whatever the config holds, so the tasks of a search
+    stay valid when the default's phase moves; a phased point sets its own."""
+    for config in (CONFIGS / "paper.yaml", CONFIGS / "paper_10Nm.yaml"):
+        grid_point = {"input_torque": 1.0, "mesh_damping_ratio": 0.05, "rayleigh_damping_ratio": 0.02}
+        assert load_config(config, cal.prescreen_overrides() + cal.point_overrides(grid_point))["mesh"]["te_phase"] == 0
+        phased = grid_point | {"te_phase_deg": 135.0}
+        cfg = load_config(config, cal.prescreen_overrides() + cal.point_overrides(phased))
+        assert cfg["mesh"]["te_phase"] == pytest.approx(0.75 * math.pi, rel=1e-12)
+    assert cal.base_digest(CONFIGS / "paper.yaml", cal.prescreen_overrides()) == \
+        cal.base_digest(CONFIGS / "paper.yaml", cal.prescreen_overrides(["mesh.te_phase=0.0"]))
+    assert cal.PHASES_DEG[0] == 0.0 and len(set(cal.PHASES_DEG)) == len(cal.PHASES_DEG) == 8
+
+
+def test_every_other_reading_of_the_paper_is_a_valid_model():
+    """Each point of the calibration's other open choices loads, with the chosen value where it belongs."""
+    best = {"input_torque": 1.392, "mesh_damping_ratio": 0.055, "rayleigh_damping_ratio": 0.02811}
+    points = cal.sensitivity_points(best)
+    assert len(points) == sum(len(pairs) for pairs in cal.SENSITIVITY.values())
+    for p in points:
+        cfg = load_config(None, cal.point_overrides(p))
+        assert cfg["load"]["input_torque"] == 1.392
+    waveforms = {load_config(None, cal.point_overrides(p))["mesh"]["stiffness_waveform"] for p in points}
+    assert waveforms == {"helical", "harmonic", "rectangular"}
+    flanks = {load_config(None, cal.point_overrides(p))["gears"]["drive_direction"] for p in points}
+    assert flanks == {1, -1}
+
+
 @pytest.mark.parametrize("parameter, value, fragment", [
     ("input_torque", -1.0, "load.input_torque"),
     ("mesh_damping_ratio", -0.1, "mesh.damping_ratio"),
-    ("rayleigh_damping_ratio", 5.0, "shafts.rayleigh_damping_ratio")])
+    ("rayleigh_damping_ratio", 5.0, "shafts.rayleigh_damping_ratio"),
+    ("bearing_clearance_um", -1.0, "bearings.radial_clearance"),
+    ("mesh_stiffness_amplitude", 7e8, "mesh.stiffness_amplitude"),
+    ("te_phase_deg", 400.0, "mesh.te_phase")])
 def test_bad_values_of_the_new_parameters_are_refused(parameter, value, fragment):
     with pytest.raises(ConfigError, match=fragment.replace(".", r"\.")):
         make_spec(load_config(), parameter, [value], None, 10, 10)
@@ -213,20 +288,26 @@ def test_the_presets_load(preset, torque, xi, rayleigh):
 
     a, b = flatten(calibrated), flatten(former)
     differ = {k for k in a if a[k] != b[k]}
-    assert differ <= {"load.input_torque", "mesh.damping_ratio", "shafts.rayleigh_damping_ratio"}
+    assert differ <= {"load.input_torque", "mesh.damping_ratio", "shafts.rayleigh_damping_ratio", "mesh.te_phase"}
 
 
-def test_the_default_is_the_calibration_reports_best_point():
-    """msg_configs/paper.yaml holds the point docs/paper_calibration.md ranks first (its table rounds to 4 digits)."""
+def test_the_default_is_a_best_scoring_point_of_the_calibration_report():
+    """msg_configs/paper.yaml holds a point of docs/paper_calibration.md's full studies with the top score (its table
+    rounds to 4 digits; among points of equal score the default stays where it is), and the report says so."""
     report = (CONFIGS.parent / "docs" / "paper_calibration.md").read_text()
-    best = re.search(r"^\| 1 \| ([0-9.e+-]+) \| ([0-9.e+-]+) \| ([0-9.e+-]+) \| (\d+) ", report, re.M)
-    assert best, "no rank-1 row in docs/paper_calibration.md"
+    rows = re.findall(r"^\| (\d+) \| ([0-9.e+-]+) \| ([0-9.e+-]+) \| ([0-9.e+-]+) \| ([0-9.e+-]+) \| (\d+) ",
+                      report, re.M)
+    assert rows and rows[0][0] == "1", "no rank-1 row in docs/paper_calibration.md"
     cfg = load_config(CONFIGS / "paper.yaml")
-    assert cfg["load"]["input_torque"] == pytest.approx(float(best[1]), rel=1e-3)
-    assert cfg["mesh"]["damping_ratio"] == pytest.approx(float(best[2]), rel=1e-3)
-    assert cfg["shafts"]["rayleigh_damping_ratio"] == pytest.approx(float(best[3]), rel=1e-3)
+    shipped = (cfg["load"]["input_torque"], cfg["mesh"]["damping_ratio"], cfg["shafts"]["rayleigh_damping_ratio"],
+               math.degrees(cfg["mesh"]["te_phase"]))
+    mine = [r for r in rows if all(math.isclose(float(v), w, rel_tol=1e-3, abs_tol=1e-9)
+                                   for v, w in zip(r[1:5], shipped))]
+    assert mine, "the default is not among the report's fully studied points"
+    assert int(mine[0][5]) == int(rows[0][5])
+    assert f"is rank {mine[0][0]} with {mine[0][5]} claims, the top score;" in report
     # and the comment quotes the score the report gives it
-    assert f"{best[4]} of the paper's 24 claims" in (CONFIGS / "paper.yaml").read_text()
+    assert f"{mine[0][5]} of the paper's 24 claims" in (CONFIGS / "paper.yaml").read_text()
 
 
 TINY = cal.Settings(settle_periods=20, record_periods=12, prescreen_speeds=6, quick=True)
@@ -235,7 +316,7 @@ TINY = cal.Settings(settle_periods=20, record_periods=12, prescreen_speeds=6, qu
 @pytest.mark.slow
 def test_a_resumed_calibration_equals_an_uninterrupted_one(tmp_path, monkeypatch):
     grid = cal.coarse_grid(2, 1, 1)
-    kw = dict(grid=grid, refine_best=1, full_best=1, workers=1, settings=TINY)
+    kw = dict(grid=grid, refine_best=1, phase_best=1, full_best=1, workers=1, settings=TINY)
     whole = cal.calibrate(tmp_path / "whole.jsonl", **kw)
     assert whole.complete
 
@@ -325,7 +406,7 @@ def test_static_margins_follow_the_statics_of_the_load(torque):
 def test_a_local_dask_cluster_scores_the_same_as_local_processes(tmp_path):
     distributed = pytest.importorskip("distributed")
     grid = cal.coarse_grid(2, 1, 1)
-    kw = dict(grid=grid, refine_best=0, full_best=0, settings=TINY, check_others=False)
+    kw = dict(grid=grid, refine_best=0, phase_best=0, full_best=0, settings=TINY, check_others=False)
     local = cal.calibrate(tmp_path / "local.jsonl", workers=2, **kw)
     cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
                                        host="127.0.0.1")

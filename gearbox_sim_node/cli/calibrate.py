@@ -20,7 +20,8 @@ def _range(text: str) -> tuple[float, float]:
 
 
 def add_arguments(p) -> None:
-    from ..studies.calibrate import COARSE_POINTS, COARSE_RANGES, FULL_BEST, OPEN_CHOICES, REFINE_BEST
+    from ..studies.calibrate import (COARSE_POINTS, COARSE_RANGES, FULL_BEST, OPEN_CHOICES, PHASE_BEST, PHASES_DEG,
+                                     REFINE_BEST)
 
     p.add_argument("--config", type=Path, default=None, help="base model config YAML (default: msg_configs/paper.yaml)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
@@ -36,6 +37,9 @@ def add_arguments(p) -> None:
                        help=f"coarse grid: values of {name} (default {COARSE_POINTS[name]})")
     p.add_argument("--refine-best", type=int, default=REFINE_BEST,
                    help=f"refine around this many best points (default {REFINE_BEST})")
+    p.add_argument("--phase-best", type=int, default=PHASE_BEST,
+                   help=f"try this many best points at each transmission-error phase "
+                        f"{', '.join(f'{d:g}' for d in PHASES_DEG)} deg (default {PHASE_BEST}; 0: phase 0 only)")
     p.add_argument("--full-best", type=int, default=FULL_BEST,
                    help=f"full studies for this many points (default {FULL_BEST})")
     p.add_argument("--workers", type=int, default=None, help="local processes (default: all cores)")
@@ -59,7 +63,8 @@ def run(args) -> int:
                         ("--rayleigh-points", args.rayleigh_points)):
         if not 1 <= value <= 50:
             raise ConfigError(f"{name}: got {value}; accepted: 1 to 50")
-    for name, value in (("--refine-best", args.refine_best), ("--full-best", args.full_best)):
+    for name, value in (("--refine-best", args.refine_best), ("--phase-best", args.phase_best),
+                        ("--full-best", args.full_best)):
         if not 0 <= value <= 50:
             raise ConfigError(f"{name}: got {value}; accepted: 0 to 50")
     if args.workers is not None:
@@ -72,7 +77,8 @@ def run(args) -> int:
     load_config(args.config, args.overrides)  # a bad base config is refused before anything runs
     workers = int(args.workers or os.cpu_count() or 1)
     progress = False if args.no_progress else sys.stderr.isatty()
-    result = cal.calibrate(args.tasks, grid=grid, refine_best=args.refine_best, full_best=args.full_best,
+    result = cal.calibrate(args.tasks, grid=grid, refine_best=args.refine_best, phase_best=args.phase_best,
+                           full_best=args.full_best,
                            workers=workers, dask_scheduler=args.dask_scheduler, config_path=args.config,
                            base_overrides=args.overrides, progress=progress, settings=settings)
     scheduler = args.dask_scheduler or ("local processes" if workers > 1 else "local process")

@@ -10,7 +10,8 @@ claim that ``gearbox-sim paper`` checks, with the same classifier and the same v
    sample, scored on every claim; the operating points of Figures 11, 13, 15 and 17 are read from the nearest
    step of the sweep of the same parameter.
 2. **Refinement** around the best pre-screened points: a finer local grid, pre-screened the same way.
-3. **Full studies** for the best pre-screened points: every study of ``gearbox-sim paper`` at its step
+3. **Phase**: the best pre-screened points again at each transmission-error phase of ``PHASES_DEG``.
+4. **Full studies** for the best pre-screened points: every study of ``gearbox-sim paper`` at its step
    (``paper.PAPER_SUBSTEPS``), scored on all claims; the final ranking uses only these.
 
 Every task (one study at one point) is deterministic and is appended to a JSON-lines file as soon as it is
@@ -76,6 +77,11 @@ def _axis(name: str, n: int, lo: float | None = None, hi: float | None = None) -
 
 COARSE_POINTS = {"input_torque": 9, "mesh_damping_ratio": 4, "rayleigh_damping_ratio": 3}  # the coarse grid
 REFINE_BEST, FULL_BEST = 3, 6  # refine around this many best points; full studies for this many
+# The transmission error's phase phi_1 (Eq. 5; the paper does not give it) sets where the error's peak falls
+# against the TVMS's, so it is searched too: the PHASE_BEST best pre-screened points at each of PHASES_DEG. The
+# grid's points carry no phase and run at phi_1 = 0 (prescreen_overrides), whatever the base config holds.
+PHASE_BEST = 10
+PHASES_DEG = tuple(float(d) for d in range(0, 360, 45))
 
 
 def coarse_grid(n_torque: int = COARSE_POINTS["input_torque"], n_xi: int = COARSE_POINTS["mesh_damping_ratio"],
@@ -116,9 +122,13 @@ def refine_around(point: dict, grid: list[dict]) -> list[dict]:
 
 
 def point_overrides(point: dict) -> list[str]:
-    """The point as config overrides (each choice's config key from SWEEP_PARAMETERS)."""
+    """The point as config overrides (each choice's config key from SWEEP_PARAMETERS, or CONFIG_CHOICES for the
+    choices that are not numbers to sweep)."""
     out = []
     for name, value in sorted(point.items()):
+        if name in CONFIG_CHOICES:
+            out.append(f"{CONFIG_CHOICES[name]}={value}")
+            continue
         keys, factor, _, _ = SWEEP_PARAMETERS[name]
         out += [f"{k}={value * factor!r}" for k in keys]
     return out
@@ -274,9 +284,9 @@ def score(stage: str, point: dict, done: dict, settings: Settings = Settings()) 
 
 # ------------------------------------------------------------------------------------------------ running
 def prescreen_overrides(base_overrides=()) -> list[str]:
-    """The base model's overrides with the pre-screen's step first (an override of the caller's comes later and
-    wins)."""
-    return [f"solver.substeps={PRESCREEN_SUBSTEPS}", *base_overrides]
+    """The base model's overrides with the pre-screen's step and a zero transmission-error phase first (an
+    override of the caller's comes later and wins; a point's phase, after both)."""
+    return [f"solver.substeps={PRESCREEN_SUBSTEPS}", "mesh.te_phase=0.0", *base_overrides]
 
 
 def base_digest(config_path=None, base_overrides=()) -> str:
@@ -441,6 +451,9 @@ class Calibration:
     sensitivity: list[PointScore] = field(default_factory=list)  # other open choices at the best pre-screened point
     step_check: tuple | None = None  # step_agreement at the best point
     prescreen_step_s: float = math.nan  # the pre-screen's integration step on the calibration's base model
+    sensitivity_full: list[PointScore] = field(default_factory=list)  # full studies of the rivals among them
+    default_point: dict | None = None  # the base config's values of the open choices (the shipped default)
+    phased: list[dict] = field(default_factory=list)  # the best points at each transmission-error phase
 
 
 def _rank(scores: list[PointScore]) -> list[PointScore]:
@@ -449,20 +462,21 @@ def _rank(scores: list[PointScore]) -> list[PointScore]:
 
 
 def calibrate(store_path: Path, *, grid: list[dict] | None = None, refine_best: int = REFINE_BEST,
-              full_best: int = FULL_BEST,
+              full_best: int = FULL_BEST, phase_best: int = PHASE_BEST,
               workers: int = 1, dask_scheduler: str | None = None, config_path=None, base_overrides=(),
               progress: bool = False, stop: StopFlag | None = None, log=None,
               settings: Settings = Settings(), check_others: bool = True) -> Calibration:
     """Pre-screen ``grid`` (default :func:`coarse_grid`), refine around the ``refine_best`` best points,
-    pre-screen those, then run the full studies of the ``full_best`` best pre-screened points. Resumable:
-    tasks already in ``store_path`` are not run again."""
+    pre-screen those, pre-screen the ``phase_best`` best at each transmission-error phase of PHASES_DEG, then
+    run the full studies of the ``full_best`` best pre-screened points. Resumable: tasks already in
+    ``store_path`` are not run again."""
     base_overrides = prescreen_overrides(base_overrides)
     store = TaskFile(store_path, base_digest(config_path, base_overrides))
     stop = stop if stop is not None else StopFlag()
     grid = grid if grid is not None else coarse_grid()
     kw = dict(workers=workers, dask_scheduler=dask_scheduler, config_path=config_path,
               base_overrides=base_overrides, progress=progress, stop=stop)
-    wall, refined, full = {}, [], []
+    wall, refined, phased, full = {}, [], [], []
     t0 = time.perf_counter()
     ok = run_tasks(prescreen_tasks(grid, settings), store, desc="pre-screen", **kw)
     wall["prescreen"] = time.perf_counter() - t0
@@ -479,6 +493,13 @@ def calibrate(store_path: Path, *, grid: list[dict] | None = None, refine_best: 
         wall["refine"] = time.perf_counter() - t0
         if ok:
             scored = _rank(scored + [score("prescreen", p, store.done, settings) for p in refined])
+    if ok and phase_best > 0:
+        phased = [s.point | {"te_phase_deg": ph} for s in scored[:phase_best] for ph in PHASES_DEG]
+        t0 = time.perf_counter()
+        ok = run_tasks(prescreen_tasks(phased, settings), store, desc="phase", **kw)
+        wall["phase"] = time.perf_counter() - t0
+        if ok:
+            scored = _rank(scored + [score("prescreen", p, store.done, settings) for p in phased])
     if ok and full_best > 0:
         best = [s.point for s in scored[:full_best]]
         t0 = time.perf_counter()
@@ -486,10 +507,11 @@ def calibrate(store_path: Path, *, grid: list[dict] | None = None, refine_best: 
         wall["full"] = time.perf_counter() - t0
         if ok:
             full = _rank([score("full", p, store.done, settings) for p in best])
-    sens, check = [], None
+    sens, sens_full, check = [], [], None
     if ok and check_others and scored:
-        others = sensitivity_points(scored[0].point)
         best = (full or scored)[0].point
+        anchor = next(s for s in scored if s.point == best)  # its pre-screen score
+        others = sensitivity_points(best)
         t0 = time.perf_counter()
         ok = run_tasks(prescreen_tasks(others, settings) + stepcheck_tasks(best, settings), store,
                        desc="other choices, step check", **kw)
@@ -497,9 +519,16 @@ def calibrate(store_path: Path, *, grid: list[dict] | None = None, refine_best: 
         if ok:
             sens = [score("prescreen", p, store.done, settings) for p in others]
             check = step_agreement(best, store.done, settings)
+            # a reading that pre-screens at least as well as the best point gets the full studies too
+            rivals = [s.point for s in sens if s.score >= anchor.score]
+            t0 = time.perf_counter()
+            ok = run_tasks(full_tasks(rivals, settings), store, desc="other choices, full studies", **kw)
+            wall["checks_full"] = time.perf_counter() - t0
+            if ok:
+                sens_full = [score("full", p, store.done, settings) for p in rivals]
     if log:
         log(f"calibrate: {len(store.done)} tasks in {store.path}{'' if ok else ' (stopped: run again to resume)'}")
-    ours = {t.id for t in prescreen_tasks(grid + refined, settings)} | \
+    ours = {t.id for t in prescreen_tasks(grid + refined + phased, settings)} | \
         {t.id for t in full_tasks([s.point for s in full], settings)}
     tasks_s = {}
     for i in ours & set(store.done):  # this calibration's tasks only, whenever they ran
@@ -510,16 +539,45 @@ def calibrate(store_path: Path, *, grid: list[dict] | None = None, refine_best: 
         if stage == "prescreen" and study in paper.SPEED_SWEEPS:
             tasks_s["prescreen_speed_sweeps"] = tasks_s.get("prescreen_speed_sweeps", 0.0) + seconds
     prescreen_step_s = 1.0 / step_rate_hz(load_config(config_path, base_overrides))
-    return Calibration(grid, refined, scored, full, wall, tasks_s, ok, sens, check, prescreen_step_s)
+    return Calibration(grid, refined, scored, full, wall, tasks_s, ok, sens, check, prescreen_step_s, sens_full,
+                       default_point(config_path, base_overrides), phased)
+
+
+def default_point(config_path=None, base_overrides=()) -> dict:
+    """The searched choices' values in the config itself (each in its sweep parameter's unit; base_overrides
+    without the pre-screen's own)."""
+    own = prescreen_overrides()
+    extra = [o for o in base_overrides if o not in own]
+    flat = flatten(load_config(config_path, extra))
+    return {name: flat[SWEEP_PARAMETERS[name][0][0]] / SWEEP_PARAMETERS[name][1]
+            for name in (*OPEN_CHOICES, "te_phase_deg")}
+
+
+def _same_point(a: dict, b: dict) -> bool:
+    # the grid's values are rounded to 4 digits, as the config's comment quotes them; no phase is phase 0
+    return all(math.isclose(a[k], b[k], rel_tol=1e-3) for k in OPEN_CHOICES) and \
+        math.isclose(a.get("te_phase_deg", 0.0), b.get("te_phase_deg", 0.0), abs_tol=1e-6)
 
 
 # ------------------------------------------------------------------------------------------------ sensitivity
-# Open choices beyond the grid's three, each tried at two values around the best pre-screened point.
-SENSITIVITY = {"te_amplitude_um": (7.05, 28.2), "bearing_damping": (300.0, 3000.0)}
+# Open choices beyond the grid's three, each tried at the best pre-screened point: choice -> ((value, what that
+# value reads the paper as), ...). A numeric choice is a sweep parameter (SWEEP_PARAMETERS); the others name their
+# config key in CONFIG_CHOICES.
+SENSITIVITY = {
+    "te_amplitude_um": ((7.05, "the paper's 14.1 um e_m read as peak-to-peak"), (28.2, "e_m doubled")),
+    "bearing_damping": ((300.0, "the paper's 1000 N s/m bearing damping over 3.3"), (3000.0, "times 3")),
+    "backlash_um": ((12.0, "the paper's 12 um tooth backlash read as b0 instead of 2 b0"),),
+    "bearing_clearance_um": ((3.0, "the paper's 6 um bearing backlash read as a diametral clearance"),),
+    "mesh_stiffness_amplitude": ((3.0e7, "the paper's 6e7 N/m TVMS amplitude read as peak-to-peak"),),
+    "stiffness_waveform": (("harmonic", "a sinusoidal TVMS of the same mean and amplitude"),
+                           ("rectangular", "a rectangular TVMS (from the contact ratio), same mean and amplitude")),
+    "drive_direction": ((-1, "the other flank driving"),),
+}
+CONFIG_CHOICES = {"stiffness_waveform": "mesh.stiffness_waveform", "drive_direction": "gears.drive_direction"}
 
 
 def sensitivity_points(best: dict) -> list[dict]:
-    return [best | {name: v} for name, values in SENSITIVITY.items() for v in values]
+    return [best | {name: v} for name, pairs in SENSITIVITY.items() for v, _ in pairs]
 
 
 # ------------------------------------------------------------------------------------------------ the report
@@ -541,9 +599,14 @@ def same_simulation_claims(settings: Settings = Settings()) -> list[str]:
     return [st.key for st in every if effective(st) == base]
 
 
+def _fmt_value(v) -> str:
+    return v if isinstance(v, str) else f"{v:g}"
+
+
 def _fmt_point(p: dict) -> str:
-    extra = [f"{k} {v:g}" for k, v in p.items() if k not in OPEN_CHOICES]
+    extra = [f"{k} {_fmt_value(v)}" for k, v in p.items() if k not in OPEN_CHOICES and k != "te_phase_deg"]
     return (f"{p['input_torque']:g} N·m, ξ {p['mesh_damping_ratio']:g}, Rayleigh {p['rayleigh_damping_ratio']:.3g}"
+            + (f", φ1 {p['te_phase_deg']:g}°" if p.get("te_phase_deg") else "")
             + (f" ({', '.join(extra)})" if extra else ""))
 
 
@@ -596,11 +659,12 @@ def write_report(cal: Calibration, path: Path, figdir: Path, workers: int, sched
     path, figdir = Path(path), Path(figdir)
     rel = lambda p: Path(p).resolve().relative_to(path.parent.resolve()).as_posix()  # noqa: E731
     heat = plot_heatmaps(cal, figdir / "heatmap_prescreen.png")
-    n_pre = len(cal.coarse) + len(cal.refined)
+    n_pre = len(cal.coarse) + len(cal.refined) + len(cal.phased)
     speed_sweeps_s = cal.tasks_s.get("prescreen_speed_sweeps", 0.0) / max(n_pre, 1)  # per pre-screened point
     L = ["# Calibrating what the paper leaves open", "",
          "Written by `gearbox-sim calibrate` (do not edit by hand; rerun it). The paper gives neither the load "
-         "torque nor the mesh or structural damping; this search scores points of those three choices against "
+         "torque nor the mesh or structural damping, nor the transmission error's phase; this search scores "
+         "points of those four choices against "
          "every claim that `gearbox-sim paper` checks, with the same classifier and the same verdict rules "
          f"(tolerance {SWEEP_REL_TOL:g} of the orbit's size; verdicts re-checked at {FINE_REL_TOL:g}).", "",
          "## Method", "",
@@ -620,7 +684,12 @@ def write_report(cal: Calibration, path: Path, figdir: Path, workers: int, sched
          f"inside the accepted ranges (input torque {OPEN_CHOICES['input_torque'][0][0]:g}–"
          f"{OPEN_CHOICES['input_torque'][0][1]:g} N·m, so below the coarse grid's lowest torque too) "
          f"({len(cal.refined)} new points), pre-screened the same way.",
-         f"3. **Full studies** of the {len(cal.full)} best pre-screened points: every study of `gearbox-sim "
+         (f"3. **Phase**: the {len(cal.phased) // len(PHASES_DEG)} best pre-screened points again at "
+          f"transmission-error phases φ1 = {', '.join(f'{d:g}' for d in PHASES_DEG)}° ({len(cal.phased)} points; "
+          "the grid's points run at φ1 = 0). The paper gives no phase, and φ1 sets where the error's peak falls "
+          "against the TVMS's." if cal.phased else "3. **Phase**: not searched (`--phase-best 0`); every point "
+          "runs at φ1 = 0."),
+         f"4. **Full studies** of the {len(cal.full)} best pre-screened points: every study of `gearbox-sim "
          f"paper` ({'quick' if settings.quick else 'full'} grids) at its step "
          f"({paper.PAPER_SUBSTEPS} substeps per sample), scored on all claims. The ranking below uses only these.",
          "",
@@ -638,15 +707,25 @@ def write_report(cal: Calibration, path: Path, figdir: Path, workers: int, sched
     if cal.full:
         total = cal.full[0].total
         L += ["## Best points (full studies)", "",
-              f"| rank | input torque (N·m) | ξ | Rayleigh ratio | claims agreed (of {total}) | borderline |",
-              "| --- | --- | --- | --- | --- | --- |"]
+              f"| rank | input torque (N·m) | ξ | Rayleigh ratio | φ1 (°) | claims agreed (of {total}) | borderline |",
+              "| --- | --- | --- | --- | --- | --- | --- |"]
         for i, s in enumerate(cal.full, 1):
             L.append(f"| {i} | {s.point['input_torque']:g} | {s.point['mesh_damping_ratio']:g} | "
-                     f"{s.point['rayleigh_damping_ratio']:.3g} | {s.score} ({100 * s.score / total:.0f} %) | "
-                     f"{len(s.borderline)} |")
-        top = cal.full[:3]
+                     f"{s.point['rayleigh_damping_ratio']:.3g} | {s.point.get('te_phase_deg', 0.0):g} | "
+                     f"{s.score} ({100 * s.score / total:.0f} %) | {len(s.borderline)} |")
+        shipped = cal.default_point
+        rank = next((i for i, s in enumerate(cal.full, 1) if shipped and _same_point(s.point, shipped)), None)
+        if shipped is not None:
+            where = (f"rank {rank} with {cal.full[rank - 1].score} claims" if rank else
+                     "not among the fully studied points")
+            verdict = ("the top score; the default moves only to a point that scores more, not to another of "
+                       "equal score" if rank and cal.full[rank - 1].score == cal.full[0].score else
+                       "below the top score; the default should move to rank 1")
+            L += ["", f"The shipped default ({_fmt_point(shipped)}) is {where}, {verdict}."]
+        shown = [(i, s) for i, s in enumerate(cal.full, 1) if i <= 3 or i == rank]  # the default's too
+        top = [s for _, s in shown]
         L += ["", "### Claim by claim", "",
-              "| claim | " + " | ".join(f"#{i}: {_fmt_point(s.point)}" for i, s in enumerate(top, 1)) + " |",
+              "| claim | " + " | ".join(f"#{i}: {_fmt_point(s.point)}" for i, s in shown) + " |",
               "| --- |" + " --- |" * len(top)]
         for j, c in enumerate(top[0].checks):
             cells = []
@@ -685,19 +764,28 @@ def write_report(cal: Calibration, path: Path, figdir: Path, workers: int, sched
               for k, v, u, a, b in differ]
     sensitivity = cal.sensitivity
     if sensitivity:
-        base = cal.prescreened[0]
+        base_full = (cal.full or [None])[0]
+        base = next(s for s in cal.prescreened if s.point == (base_full or cal.prescreened[0]).point)
+        full_of = {tuple(sorted(f.point.items(), key=str)): f for f in cal.sensitivity_full}
         L += ["", "## The other open choices", "",
-              f"Pre-screen score at the best pre-screened point ({_fmt_point(base.point)}: {base.score} of "
-              f"{base.total}) with one more open choice moved:", "", "| change | pre-screen claims agreed |",
-              "| --- | --- |"]
+              f"Score at the best point ({_fmt_point(base.point)}: {base.score} of {base.total} "
+              "pre-screened" + (f", {base_full.score} in the full studies" if base_full else "") + ") with one "
+              "more open choice moved to another reading of the paper; a reading that pre-screens at least as "
+              "well as the point itself gets the full studies too:", "",
+              "| change | reading | pre-screen claims agreed | full studies |", "| --- | --- | --- | --- |"]
         for s in sensitivity:
-            change = ", ".join(f"{k} = {v:g}" for k, v in s.point.items() if k not in OPEN_CHOICES)
-            L.append(f"| {change} | {s.score} of {s.total} |")
-    L += ["", "## Pre-screen ranking (top 15)", "", "| input torque (N·m) | ξ | Rayleigh ratio | claims agreed | "
-          "borderline |", "| --- | --- | --- | --- | --- |"]
+            moved = [(k, v) for k, v in s.point.items() if base.point.get(k) != v]
+            change = ", ".join(f"{k} = {_fmt_value(v)}" for k, v in moved)
+            reading = "; ".join(dict(SENSITIVITY[k])[v] for k, v in moved if k in SENSITIVITY)
+            f = full_of.get(tuple(sorted(s.point.items(), key=str)))
+            L.append(f"| {change} | {reading} | {s.score} of {s.total} | "
+                     f"{f'{f.score} of {f.total}' if f else '—'} |")
+    L += ["", "## Pre-screen ranking (top 15)", "", "| input torque (N·m) | ξ | Rayleigh ratio | φ1 (°) | "
+          "claims agreed | borderline |", "| --- | --- | --- | --- | --- | --- |"]
     for s in cal.prescreened[:15]:
         L.append(f"| {s.point['input_torque']:g} | {s.point['mesh_damping_ratio']:g} | "
-                 f"{s.point['rayleigh_damping_ratio']:.3g} | {s.score} of {s.total} | {len(s.borderline)} |")
+                 f"{s.point['rayleigh_damping_ratio']:.3g} | {s.point.get('te_phase_deg', 0.0):g} | "
+                 f"{s.score} of {s.total} | {len(s.borderline)} |")
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(L) + "\n")
     return path

@@ -370,10 +370,12 @@ def _write_report(path: Path, figdir: Path, claims, sweeps, points, quick, settl
     clear = onsets.pop("clearance_fraction")
     onset_text = ", ".join(f"{k.split('_', 1)[1].replace('_', ' ')} {_num(v)} r/min" for k, v in onsets.items())
     lines += ["## What could explain the differences", "",
-              "* **Load and damping.** The paper gives neither the load torque nor the mesh and shaft damping. "
+              "* **Load, damping and phase.** The paper gives neither the load torque nor the mesh and shaft "
+              "damping, nor the transmission error's phase against the TVMS. "
               f"These runs take {cfg['load']['input_torque']:g} N·m on the pinion, a mesh damping ratio of "
-              f"{cfg['mesh']['damping_ratio']:g} and {100 * cfg['shafts']['rayleigh_damping_ratio']:g} % Rayleigh "
-              "damping. In our speed sweeps the teeth first separate (at any sample of a step's record window) "
+              f"{cfg['mesh']['damping_ratio']:g}, {100 * cfg['shafts']['rayleigh_damping_ratio']:g} % Rayleigh "
+              f"damping and a phase φ1 of {math.degrees(cfg['mesh']['te_phase']):.4g}°. In our speed sweeps "
+              "the teeth first separate (at any sample of a step's record window) "
               f"at: {onset_text}. Below that the mesh never opens and the response is forced; wherever the paper "
               "reports chaos or period-n motion below that speed, this is why we do not. The static mesh "
               "deflection grows with the load, so a lighter load or less damping moves tooth separation, and "
@@ -386,8 +388,8 @@ def _write_report(path: Path, figdir: Path, claims, sweeps, points, quick, settl
                "tooth-only one."),
               "* **The paper's own claims.** Several contradict one another (at 4000 r/min the base model is chaotic "
               "in Figure 11 and period-1 in Figures 13, 15 and 17; Figure 9's period-3 band 3650–4200 r/min holds "
-              "the 4000 r/min of Figure 11's chaos); `docs/paper_calibration.md` shows the search over the load and "
-              "the damping behind these values and why no point agrees with more of them.",
+              "the 4000 r/min of Figure 11's chaos); `docs/paper_calibration.md` shows the search over the load, "
+              "the damping and the phase behind these values and why no point agrees with more of them.",
               "* **Backlash definition.** The paper's Table 1 gives a tooth backlash of 12 µm and §4.2 sweeps a "
               "backlash b of 0.6–8 µm without saying whether b is the half or the full gap; we sweep the half "
               "backlash b0 (the full gap is 2 b0 + Δb).",

@@ -48,6 +48,10 @@ SWEEP_PARAMETERS = {
                                "Rayleigh damping ratio of the shafts at their first two flexible modes"),
     "te_amplitude_um": (("mesh.te_amplitude",), 1e-6, "um", "transmission error amplitude e_m"),
     "bearing_damping": (("bearings.damping",), 1.0, "N s/m", "bearing damping on x, y, z"),
+    "bearing_clearance_um": (("bearings.radial_clearance", "bearings.axial_clearance"), 1e-6, "um",
+                             "bearing clearance b1 = b2"),
+    "mesh_stiffness_amplitude": (("mesh.stiffness_amplitude",), 1.0, "N/m", "mesh stiffness amplitude (max - min)/2"),
+    "te_phase_deg": (("mesh.te_phase",), math.pi / 180.0, "deg", "transmission error phase phi_1"),
 }
 MAX_CHUNK_SAMPLES = 20000
 
