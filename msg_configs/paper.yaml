@@ -71,10 +71,10 @@ load:
 
 solver:
   sample_rate_hz: 20000.0       # output samples per second of simulated time
-  substeps: 4                   # integration steps per output sample (step = 1/(sample_rate*substeps) = 12.5 us):
+  substeps: 6                   # integration steps per output sample (step = 1/(sample_rate*substeps) = 8.33 us):
                                 # the coarsest step whose Poincare error stays under 0.3 % of the DTE p-p up to
-                                # 8000 r/min and whose sweeps classify as a 4x finer step's on 95 % of the steps
-                                # (docs/solver.md); above 8000 r/min set 8 for that accuracy
+                                # 8000 r/min at this calibrated point (5 substeps: 0.31 %) and whose sweeps classify
+                                # as a 4x finer step's on 95 % of the steps (docs/solver.md)
   modal_cutoff_hz: 20000.0      # keep the linear modes below this frequency...
   implicit_bearings: false      # a separated mesh runs implicitly, a bearing in its clearance explicitly (faster
                                 # and more accurate at this step; the paper's studies at 3.1 us set it true)

@@ -487,8 +487,9 @@ def test_force_law_backlash_and_centre_distance(case, phi0_deg):
 
 @pytest.mark.parametrize("drive", [1, -1])
 def test_force_law_coupled_line_of_action(drive):
-    """In the coupled case the mesh force direction of Eq. 9 follows phi = alpha(t) - s psi(t) (Eq. 2, 6)."""
-    model = model_for("model.case=coupled", f"gears.drive_direction={drive}")
+    """In the coupled case the mesh force direction of Eq. 9 follows phi = alpha(t) - s psi(t) (Eq. 2, 6). (At
+    phase 0 of the mesh with phi_1 = 0 the transmission error is zero.)"""
+    model = model_for("model.case=coupled", f"gears.drive_direction={drive}", "mesh.te_phase=0")
     ref = reference_geometry(model.config)
     law = fl.ForceLaw(model)
     rb_sum, l0, bb = ref["rb1"] + ref["rb2"], ref["l0"], ref["beta_b"]
