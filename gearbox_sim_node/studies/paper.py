@@ -292,8 +292,8 @@ def evaluate(sweeps: list[Study], points: dict[str, list[Study]], rel_tol: float
     return speed_claims(sweeps, points, results, fine) + parameter_claims(sweeps, points, results, peaks)
 
 
-# The studies run at a 4x finer step than the node's default (12.5 us): each claim rests on single classifications,
-# and at the default the step moves a few percent of the sweep steps' (docs/solver.md).
+# The studies run at 3.1 us, finer than the node's default step: each claim rests on single classifications, and
+# at the default the step moves a few percent of the sweep steps' (docs/solver.md).
 PAPER_SUBSTEPS = 16
 # The solver settings of every study run at that step: the bearings' springs implicit, which converge faster at
 # fine steps (docs/solver.md).
