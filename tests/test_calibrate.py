@@ -73,7 +73,7 @@ def test_bearing_clearance_sweep_moves_the_loaded_journals_by_the_change():
                     .steps[0].chunk for v in (6.0, 3.0))
     checked = 0
     for b in sg.BEARING_NAMES:
-        for axis, clearance in (("x", "radial_clearance"), ("y", "radial_clearance"), ("z", "axial_clearance")):
+        for axis in ("x", "y", "z"):
             a, n = wide.channel(f"{b}_{axis}"), narrow.channel(f"{b}_{axis}")
             assert np.min(np.abs(a)) > 6e-6  # never inside the clearance
             shift = np.sign(np.mean(a)) * 3e-6

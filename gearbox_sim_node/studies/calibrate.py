@@ -470,6 +470,7 @@ def calibrate(store_path: Path, *, grid: list[dict] | None = None, refine_best: 
     pre-screen those, pre-screen the ``phase_best`` best at each transmission-error phase of PHASES_DEG, then
     run the full studies of the ``full_best`` best pre-screened points. Resumable: tasks already in
     ``store_path`` are not run again."""
+    shipped = default_point(config_path, base_overrides)  # before the pre-screen's own overrides
     base_overrides = prescreen_overrides(base_overrides)
     store = TaskFile(store_path, base_digest(config_path, base_overrides))
     stop = stop if stop is not None else StopFlag()
@@ -540,15 +541,13 @@ def calibrate(store_path: Path, *, grid: list[dict] | None = None, refine_best: 
             tasks_s["prescreen_speed_sweeps"] = tasks_s.get("prescreen_speed_sweeps", 0.0) + seconds
     prescreen_step_s = 1.0 / step_rate_hz(load_config(config_path, base_overrides))
     return Calibration(grid, refined, scored, full, wall, tasks_s, ok, sens, check, prescreen_step_s, sens_full,
-                       default_point(config_path, base_overrides), phased)
+                       shipped, phased)
 
 
 def default_point(config_path=None, base_overrides=()) -> dict:
-    """The searched choices' values in the config itself (each in its sweep parameter's unit; base_overrides
-    without the pre-screen's own)."""
-    own = prescreen_overrides()
-    extra = [o for o in base_overrides if o not in own]
-    flat = flatten(load_config(config_path, extra))
+    """The searched choices' values in the config with the caller's overrides (each in its sweep parameter's
+    unit)."""
+    flat = flatten(load_config(config_path, base_overrides))
     return {name: flat[SWEEP_PARAMETERS[name][0][0]] / SWEEP_PARAMETERS[name][1]
             for name in (*OPEN_CHOICES, "te_phase_deg")}
 
@@ -766,7 +765,6 @@ def write_report(cal: Calibration, path: Path, figdir: Path, workers: int, sched
     if sensitivity:
         base_full = (cal.full or [None])[0]
         base = next(s for s in cal.prescreened if s.point == (base_full or cal.prescreened[0]).point)
-        full_of = {tuple(sorted(f.point.items(), key=str)): f for f in cal.sensitivity_full}
         L += ["", "## The other open choices", "",
               f"Score at the best point ({_fmt_point(base.point)}: {base.score} of {base.total} "
               "pre-screened" + (f", {base_full.score} in the full studies" if base_full else "") + ") with one "
@@ -777,7 +775,7 @@ def write_report(cal: Calibration, path: Path, figdir: Path, workers: int, sched
             moved = [(k, v) for k, v in s.point.items() if base.point.get(k) != v]
             change = ", ".join(f"{k} = {_fmt_value(v)}" for k, v in moved)
             reading = "; ".join(dict(SENSITIVITY[k])[v] for k, v in moved if k in SENSITIVITY)
-            f = full_of.get(tuple(sorted(s.point.items(), key=str)))
+            f = next((f for f in cal.sensitivity_full if f.point == s.point), None)
             L.append(f"| {change} | {reading} | {s.score} of {s.total} | "
                      f"{f'{f.score} of {f.total}' if f else '—'} |")
     L += ["", "## Pre-screen ranking (top 15)", "", "| input torque (N·m) | ξ | Rayleigh ratio | φ1 (°) | "
