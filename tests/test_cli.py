@@ -157,6 +157,15 @@ def test_missing_config_file_exits_2(capsys, tmp_path):
     expect_error(capsys, "describe", "--config", str(tmp_path / "nope.yaml"), fragments=("config file not found",))
 
 
+# ----------------------------------------------------------------------------------------- calibrate
+@pytest.mark.parametrize("flag, value", [("--refine-best", "-1"), ("--phase-best", "51"), ("--full-best", "99")])
+def test_calibrate_stage_sizes_out_of_range_are_refused_before_anything_runs(capsys, tmp_path, flag, value):
+    tasks = tmp_path / "tasks.jsonl"
+    expect_error(capsys, "calibrate", flag, value, "--tasks", str(tasks), "--report", str(tmp_path / "r.md"),
+                 fragments=(flag, f"got {value}", "accepted: 0 to 50"))
+    assert not tasks.exists() and not (tmp_path / "r.md").exists()
+
+
 # ---------------------------------------------------------------------------------------------- run
 @pytest.mark.parametrize("name, fragment", [("x.npz", "exists; accepted: a new file"),
                                             ("x.txt", "accepted: a new F.mcap (a recording) or F.npz (arrays)"),
