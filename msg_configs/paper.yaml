@@ -75,10 +75,11 @@ solver:
                                 # the coarsest step whose Poincare error stays under 0.3 % of the DTE p-p up to
                                 # 8000 r/min at this calibrated point (5 substeps: 0.31 %) and whose sweeps classify
                                 # as a 4x finer step's on 95 % of the steps (docs/solver.md)
-  modal_cutoff_hz: 20000.0      # keep the linear modes below this frequency...
+  modal_cutoff_hz: 15000.0      # keep the linear modes below this frequency (the two at 16-17 kHz move no
+                                # figure of the bench: docs/solver.md)...
   implicit_bearings: false      # a separated mesh runs implicitly, a bearing in its clearance explicitly (faster
                                 # and more accurate at this step; the paper's studies at 3.1 us set it true)
-  static_correction: true       # ...plus the truncated modes' static share (16 Ritz vectors, docs/solver.md)
+  static_correction: true       # ...plus the truncated modes' static share (12 Ritz vectors, docs/solver.md)
   max_displacement: 1.0e-3      # m; any nonlinear DOF beyond this is reported as a numerical blow-up
 
 faults:                         # all healthy; a condition-monitoring run sets some (docs/model.md: Faults)

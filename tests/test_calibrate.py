@@ -283,14 +283,14 @@ def test_the_presets_load(preset, torque, xi, rayleigh):
     assert former["load"]["input_torque"] == torque
     assert former["mesh"]["damping_ratio"] == xi and former["shafts"]["rayleigh_damping_ratio"] == rayleigh
     assert calibrated["load"]["input_torque"] != former["load"]["input_torque"]
-    # apart from the calibrated choices the files hold the same model (and the presets keep the 12.5 us step
-    # their regimes were measured at)
+    # apart from the calibrated choices the files hold the same model (and the presets keep the 12.5 us step and
+    # the 20 kHz cutoff their regimes were measured at)
     from gearbox_sim_node.model.config import flatten
 
     a, b = flatten(calibrated), flatten(former)
     differ = {k for k in a if a[k] != b[k]}
     assert differ <= {"load.input_torque", "mesh.damping_ratio", "shafts.rayleigh_damping_ratio", "mesh.te_phase",
-                      "solver.substeps"}
+                      "solver.substeps", "solver.modal_cutoff_hz"}
 
 
 def test_the_default_is_a_best_scoring_point_of_the_calibration_report():

@@ -75,7 +75,7 @@ def test_describe_json(described):
     assert d["mesh_stiffness_iso6336_N_per_m"] == pytest.approx(6e8, rel=0.15)
     assert d["mesh_stiffness_configured_N_per_m"] == 6e8
     assert d["dof_count"] == 252
-    assert d["modal_cutoff_hz"] == 20000.0
+    assert d["modal_cutoff_hz"] == 15000.0
     assert isinstance(d["retained_modes"], int) and 0 < d["retained_modes"] < d["dof_count"]
     assert d["highest_retained_mode_hz"] <= d["modal_cutoff_hz"] < d["first_dropped_mode_hz"]
     from gearbox_sim_node.model.config import load_config

@@ -55,9 +55,11 @@ PRESCREEN_SPEEDS = 80
 PRESCREEN_SPEED_RANGE = (100.0, 8000.0)  # r/min, as the paper's speed figures
 SETTLE_PERIODS, RECORD_PERIODS = 300, 100
 # The pre-screen's steps per output sample (10 us at 20 kHz), coarser than the node's default: the pre-screen only
-# ranks the points, the full studies at paper.PAPER_SUBSTEPS decide. Fixed, so that the tasks already computed
-# stay valid whatever the node's default step (a task is keyed by its base model, see base_digest).
+# ranks the points, the full studies at paper.PAPER_SUBSTEPS decide. Fixed, with the modal cutoff, so that the
+# tasks already computed stay valid whatever the node's default step and cutoff (a task is keyed by its base
+# model, see base_digest).
 PRESCREEN_SUBSTEPS = 5
+CALIBRATION_CUTOFF_HZ = 20000.0
 FINE_REL_TOL = paper.FINE_REL_TOL
 TOLERANCES = (SWEEP_REL_TOL, FINE_REL_TOL)
 
@@ -284,9 +286,11 @@ def score(stage: str, point: dict, done: dict, settings: Settings = Settings()) 
 
 # ------------------------------------------------------------------------------------------------ running
 def prescreen_overrides(base_overrides=()) -> list[str]:
-    """The base model's overrides with the pre-screen's step and a zero transmission-error phase first (an
-    override of the caller's comes later and wins; a point's phase, after both)."""
-    return [f"solver.substeps={PRESCREEN_SUBSTEPS}", "mesh.te_phase=0.0", *base_overrides]
+    """The base model's overrides with the pre-screen's step, the calibration's modal cutoff and a zero
+    transmission-error phase first (an override of the caller's comes later and wins; a point's phase, after
+    both)."""
+    return [f"solver.substeps={PRESCREEN_SUBSTEPS}", f"solver.modal_cutoff_hz={CALIBRATION_CUTOFF_HZ}",
+            "mesh.te_phase=0.0", *base_overrides]
 
 
 def base_digest(config_path=None, base_overrides=()) -> str:
