@@ -223,9 +223,9 @@ def test_static_correction_holds_the_full_models_static_deflection():
 
 @pytest.mark.slow
 def test_static_correction_brings_the_kernel_to_the_full_model():
-    """At the default cutoff (20 kHz) the kernel's Poincare points at 1000 r/min, the calibrated default,
-    differ from solve_ivp's on the full matrices by 3 % of the DTE's peak-to-peak without the static correction
-    and by under 0.1 % with it (measured 3.07 % and 0.014 %)."""
+    """At the default cutoff (15 kHz) the kernel's Poincare points at 1000 r/min, the calibrated default,
+    differ from solve_ivp's on the full matrices by over 2 % of the DTE's peak-to-peak without the static
+    correction and by under 0.1 % with it (measured 5.31 % and 0.015 %; 3.07 % and 0.014 % at 20 kHz)."""
     model = GearboxModel(load_config(None))
     speed, periods = 1000.0, 4
     truth = ReferenceIntegrator(model).run(speed, periods, rtol=1e-8, atol=1e-14).strobe("dte")
