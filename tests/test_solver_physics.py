@@ -81,6 +81,25 @@ def test_linear_limit_matches_harmonic_steady_state(linear_model, speed_rpm):
     assert mean == pytest.approx(model.static_mesh_force / model.mesh.stiffness_mean, rel=2e-4)
 
 
+def test_mesh_force_over_a_step_is_third_order_in_the_linear_limit(linear_model):
+    """Over each step the kernel forms the mesh force from the exact mesh stiffness and transmission error of
+    time and the gap extrapolated from the step's start (docs/solver.md). At 8000 r/min (26 steps of 12.5 us per
+    mesh period) its error in the linear limit's harmonic DTE is then 0.17 % of the amplitude; with the whole mesh
+    force extrapolated (exponential Adams-Bashforth 3) it was 0.92 %, measured on the same plain modes. The error
+    falls at third order: measured ratios 2.34 for 16.7 -> 12.5 us ((4/3)^3 = 2.37) and 7.95 per halving."""
+    speed_rpm = 8000.0
+    errors = []
+    for substeps in (3, 4, 8):
+        sim = Simulator(linear_model, speed_rpm=speed_rpm, substeps=substeps, static_correction=False)
+        exact_modal, w = _harmonic_dte(linear_model, speed_rpm, sim.basis.shapes)
+        sim.run_for(0.3)
+        fitted, _, _ = _fitted_dte(sim, w)
+        errors.append(abs(fitted - exact_modal) / abs(exact_modal))
+    assert errors[1] < 3e-3, errors
+    assert 2.0 < errors[0] / errors[1] < 2.8, errors  # (4/3)^3; second order would give 1.78
+    assert 6.0 < errors[1] / errors[2] < 10.0, errors  # 2^3; second order would give 4
+
+
 def test_linear_limit_truncation_error_shrinks_with_cutoff(linear_model):
     speed = 6000.0
     errors = []

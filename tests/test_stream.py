@@ -157,6 +157,26 @@ def test_chunking_is_exact_while_bearings_cross_their_clearance():
     np.testing.assert_array_equal(joined.strobe_data, whole.strobe_data)
 
 
+def test_chunking_is_exact_while_the_teeth_impact():
+    """At the calibrated default the teeth separate and strike again every mesh period at 8000 r/min; the kernel
+    carries the mesh force's history (its extrapolation over the next step) and the events' corrections across
+    chunk ends: one-sample chunks still change nothing, and a state snapshot restores it."""
+    sim = Simulator(GearboxModel(load_config(None)), speed_rpm=8000.0)
+    whole = assert_finite(sim.run(900))
+    state = whole.channel("contact_state")
+    assert (state == 0).any() and (state == 1).any()
+    assert np.count_nonzero(np.diff(state)) > 20  # many separations and strikes
+    sim.reset()
+    parts = [assert_finite(sim.run(k)) for k in (5, 2)]
+    snap = sim.get_state()
+    parts += [assert_finite(sim.run(1)) for _ in range(893)]
+    joined = Chunk.concatenate(parts)
+    np.testing.assert_array_equal(joined.data, whole.data)
+    np.testing.assert_array_equal(joined.strobe_data, whole.strobe_data)
+    sim.set_state(snap)
+    np.testing.assert_array_equal(sim.run(893).data, whole.data[7:])
+
+
 # ------------------------------------------------------------------------------ 2. state round trip
 def test_get_state_set_state_round_trip(sim, model):
     assert_finite(sim.run(300))

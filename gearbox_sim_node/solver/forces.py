@@ -172,6 +172,18 @@ def faulty_forces(y, yd, mesh_phase, mesh_omega, mp, table, bk, bc, bcl, Q, diag
                   te_extra_rate, centre_dx, centre_dy):
     """:func:`nonlinear_forces` with the gear faults' terms (``model.faults.fault_state``): a factor on the mesh
     stiffness, an added transmission error (m) and its rate (m/s), and an offset of the centre line (m)."""
+    te_arg = mesh_phase + mp[P_TE_PHASE]
+    faulty_forces_at(y, yd, mp[P_TE_AMP] * math.sin(te_arg), mp[P_TE_AMP] * mesh_omega * math.cos(te_arg),
+                     tvms_shape(table, mesh_phase), mp, bk, bc, bcl, Q, diag, stiffness_factor, te_extra,
+                     te_extra_rate, centre_dx, centre_dy)
+
+
+@njit(cache=True, error_model="numpy", inline="always")  # inlined into the kernel's step loop
+def faulty_forces_at(y, yd, te, te_rate, stiffness_shape, mp, bk, bc, bcl, Q, diag, stiffness_factor, te_extra,
+                     te_extra_rate, centre_dx, centre_dy):
+    """:func:`faulty_forces` given the mesh phase's terms: the healthy transmission error (m) and its rate (m/s),
+    and the unit TVMS shape (the kernel evaluates them once per step, at its end, for the law there, an event's
+    second evaluation and the next step's mesh force)."""
     drive = mp[P_DRIVE]
     b0 = mp[P_B0]
     # Eq. 2: centre distance; Eq. 2, 6 and 10-11 in the coupled case: line of action and backlash follow it.
@@ -203,12 +215,9 @@ def faulty_forces(y, yd, mesh_phase, mesh_omega, mp, table, bk, bc, bcl, Q, diag
         cphi = mp[P_COS_PHI0]
         sphi = mp[P_SIN_PHI0]
     # Eq. 4-5: deflection along the line of action, less the transmission error.
-    te_arg = mesh_phase + mp[P_TE_PHASE]
-    sin_te = math.sin(te_arg)
-    cos_te = math.cos(te_arg)
-    delta = cphi * y[Y_A] + sphi * y[Y_B] + y[Y_C] - mp[P_TE_AMP] * sin_te - te_extra
-    delta_rate = cphi * yd[Y_A] + sphi * yd[Y_B] + yd[Y_C] - mp[P_TE_AMP] * mesh_omega * cos_te - te_extra_rate
-    k_m = (mp[P_K_MEAN] + mp[P_K_AMP] * tvms_shape(table, mesh_phase)) * stiffness_factor
+    delta = cphi * y[Y_A] + sphi * y[Y_B] + y[Y_C] - te - te_extra
+    delta_rate = cphi * yd[Y_A] + sphi * yd[Y_B] + yd[Y_C] - te_rate - te_extra_rate
+    k_m = (mp[P_K_MEAN] + mp[P_K_AMP] * stiffness_shape) * stiffness_factor
     # Eq. 7, 12, 14-15: dead zone, separation; damping acts while the teeth are in contact.
     f = dead_zone(delta, half_backlash)
     if f > 0.0:
@@ -281,6 +290,7 @@ def write_channels(y, torsion, diag, speed_rpm, mesh_phase, truth, table, i, c0)
 # codes (model/config.py); the channel writer the layout of signals.py.
 drop_stale_cache(nonlinear_forces, [__file__, _mesh.__file__, _tvms.__file__, _config.__file__])
 drop_stale_cache(faulty_forces, [__file__, _mesh.__file__, _tvms.__file__, _config.__file__])
+drop_stale_cache(faulty_forces_at, [__file__, _mesh.__file__, _tvms.__file__, _config.__file__])
 drop_stale_cache(write_channels, [__file__, sg.__file__, _faults.__file__])
 
 

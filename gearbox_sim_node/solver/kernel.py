@@ -9,7 +9,10 @@ cubic Hermite interpolation.
 
 The scheme, per step h: every retained mode is propagated exactly under a force that is a polynomial in time.
 The explicit remainder of the force law is the exponential Adams-Bashforth 3 extrapolation of its last three
-values; the springs it cancels (a separated mesh, a bearing inside its clearance) are implicit, as the parabola
+values, but for the mesh force while the teeth touch: its stiffness k(t) and transmission error e(t) are known
+functions of time, with corners, so the gap it acts on (smooth) is extrapolated instead, and the force is formed
+from it with the exact k, e and e' at the step's start, middle and end (the parabola through the three). The
+springs the force law cancels (a separated mesh, a bearing inside its clearance) are implicit, as the parabola
 through their values at t_k-1, t_k and t_k+1. A step in which a contact began or ended is corrected for the force
 it left out after the crossing (see the contact events in run_chunk). Measured on the paper's model, the Poincare
 points then converge at third order in h, in impacting regimes too; without the correction, at first order.
@@ -22,12 +25,14 @@ import math
 import numpy as np
 from numba import njit
 
+from ..model.tvms import tvms_shape
 from ..numerics import drop_stale_cache, hermite_slope_weights, hermite_weights
 from .forces import (
     D_BACKLASH,
     D_COS_PHI,
     D_DELTA,
     D_DELTA_RATE,
+    D_FORCE,
     D_SIN_PHI,
     D_STATE,
     D_STIFFNESS,
@@ -36,8 +41,11 @@ from .forces import (
     N_PROJ,
     P_C_MESH,
     P_COS_PHI0,
+    P_K_AMP,
     P_K_MEAN,
     P_SIN_PHI0,
+    P_TE_AMP,
+    P_TE_PHASE,
     Y_A,
     Y_B,
     Y_BEARING,
@@ -45,6 +53,7 @@ from .forces import (
     Y_DX,
     Y_DY,
     faulty_forces,
+    faulty_forces_at,
     nominal_mesh_deflection,
     nonlinear_forces,
     write_channels,
@@ -77,6 +86,12 @@ TWO_PI = 2.0 * math.pi
 N_CAPTURE_BEARINGS = 8
 C_ROTATION = 2 * N_CAPTURE_BEARINGS
 N_CAPTURE = C_ROTATION + 1
+# Columns of the mesh's history (run_chunk's ``mesh_history``: the last step's and the one before, at their
+# starts): the deflection along the line of action with the transmission error added back (m), its rate (m/s),
+# half the backlash (m), and the mesh force's share of that step's explicit modal force along the nominal line of
+# action (N; zero where the teeth were apart).
+M_DEFLECTION, M_RATE, M_HALF_BACKLASH, M_FORCE = range(4)
+N_MESH_HISTORY = 4
 
 
 # The projections are computed four rows at a time so that each pass over the modal vectors feeds eight
@@ -196,11 +211,13 @@ AB_B2 = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.5, -1.0, 0.5]])
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
-def _advance(eta, eta_dot, ring, cur, prev, prev2, history, irows, c, a, b, E, G):
+def _advance(eta, eta_dot, ring, cur, prev, prev2, history, irows, c, a, b, E, G, u1, u2):
     """One exponential Adams-Bashforth step of every mode, in place, and rho . eta at its end.
 
     The explicit modal force (ring[cur]; ring[prev], ring[prev2] at the two steps before) is extrapolated from its
-    history (``history`` earlier forces: order history + 1). The implicit springs' force is the parabola through
+    history (``history`` earlier forces: order history + 1); u1 and u2 are added to its s and s^2 coefficients
+    along the nominal line of action's modal vector irows[0] (the mesh force's polynomial less its extrapolated
+    share: _mesh_force_polynomial). The implicit springs' force is the parabola through
     kappa z at t_k-1, t_k and t_k+1; its known part, with one active spring along the modal vector rho =
     irows[c] (a = kappa z_k, b = kappa z_k-1; zero with none), enters as
     rho (a (1 - s^2) + b (s^2 - s) / 2), and the caller adds the part of z_k+1."""
@@ -213,12 +230,13 @@ def _advance(eta, eta_dot, ring, cur, prev, prev2, history, irows, c, a, b, E, G
         q = eta[i]
         v = eta_dot[i]
         w = irows[c, i]
+        m0 = irows[0, i]
         ge = ring[cur, i]
         gp = ring[prev, i]
         gp2 = ring[prev2, i]
         g0 = ge + a * w
-        g1 = p0 * ge + p1 * gp + p2 * gp2 + i1 * w
-        g2 = r0 * ge + r1 * gp + r2 * gp2 + i2 * w
+        g1 = p0 * ge + p1 * gp + p2 * gp2 + i1 * w + u1 * m0
+        g2 = r0 * ge + r1 * gp + r2 * gp2 + i2 * w + u2 * m0
         x = E[0, i] * q + E[1, i] * v + G[0, i] * g0 + G[1, i] * g1 + G[4, i] * g2
         eta[i] = x
         eta_dot[i] = E[2, i] * q + E[3, i] * v + G[2, i] * g0 + G[3, i] * g1 + G[5, i] * g2
@@ -243,34 +261,88 @@ def _crossing_fraction(g_start, g_end):
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
-def _event_correction(table, theta, step, jump, slope, rows, r0, r1, c0, c1, c2, eta, eta_dot, ring, k, kp,
-                      move_last):
+def _event_correction(table, theta, step, jump, slope, curvature, rows, r0, r1, c0, c1, c2, eta, eta_dot, ring,
+                      k, kp, move_last):
     """A contact event inside a step, at its fraction ``theta``: the generalised force that the step left out,
-    dQ(t') = -(jump + slope t') d on the direction d = c0 row r0 + c1 row r0+1 + c2 row r1 (t': time since the
-    event), acted over the last (1 - theta) h. Its response at the step's end is added to the state, and the
-    explicit modal forces that the next steps extrapolate are moved onto the new law: the step's own (ring[k])
-    by dQ(-theta h) and, with ``move_last``, the last step's (ring[kp]) by dQ(-(theta + 1) h), so that the
-    extrapolation stays third order after the event. table[j] = (G0x, G1x, G0v, G1v)(j h / J): propagator
-    columns of a force g0 + g1 s over that length, interpolated linearly in between."""
+    dQ(t') = -(jump + slope t' + curvature t'^2) d on the direction d = c0 row r0 + c1 row r0+1 + c2 row r1 (t':
+    time since the event), acted over the last (1 - theta) h. Its response at the step's end is added to the
+    state, and the explicit modal forces that the next steps extrapolate are moved onto the new law: the step's
+    own (ring[k]) by dQ(-theta h) and, with ``move_last``, the last step's (ring[kp]) by dQ(-(theta + 1) h), so
+    that the extrapolation stays third order after the event. table[j] = (G0x, G1x, G0v, G1v, G2x, G2v)(j h / J):
+    propagator columns of a force g0 + g1 s + g2 s^2 over that length, interpolated linearly in between."""
     n = table.shape[0] - 1
     tau = (1.0 - theta) * step
     x = (1.0 - theta) * n
     j = min(int(x), n - 1)
     w = x - j
     ramp = slope * tau
-    back = jump - slope * theta * step
-    back_last = jump - slope * (theta + 1.0) * step
+    bend = curvature * tau * tau
+    back = _event_force(jump, slope, curvature, -theta * step)
+    back_last = _event_force(jump, slope, curvature, -(theta + 1.0) * step)
     for i in range(eta.shape[0]):
         dg = -(c0 * rows[r0, i] + c1 * rows[r0 + 1, i] + c2 * rows[r1, i])
         g0x = (1.0 - w) * table[j, 0, i] + w * table[j + 1, 0, i]
         g1x = (1.0 - w) * table[j, 1, i] + w * table[j + 1, 1, i]
         g0v = (1.0 - w) * table[j, 2, i] + w * table[j + 1, 2, i]
         g1v = (1.0 - w) * table[j, 3, i] + w * table[j + 1, 3, i]
-        eta[i] += (g0x * jump + g1x * ramp) * dg
-        eta_dot[i] += (g0v * jump + g1v * ramp) * dg
+        g2x = (1.0 - w) * table[j, 4, i] + w * table[j + 1, 4, i]
+        g2v = (1.0 - w) * table[j, 5, i] + w * table[j + 1, 5, i]
+        eta[i] += (g0x * jump + g1x * ramp + g2x * bend) * dg
+        eta_dot[i] += (g0v * jump + g1v * ramp + g2v * bend) * dg
         ring[k, i] += back * dg
         if move_last:
             ring[kp, i] += back_last * dg
+
+
+@njit(cache=True, error_model="numpy")  # not inlined: rounded the same wherever the step loop needs it
+def _phase_terms(phase, omega, mp, table):
+    """The mesh phase's terms at mesh phase ``phase`` (rad) and speed ``omega`` (rad/s of the mesh angle): the sine
+    and cosine of the transmission error's phase, the transmission error (m) and its rate (m/s), and the unit TVMS
+    shape. Why one compiled function: inlined into the fast-math step loop, each site may round its products
+    differently, and a chunk's first step (which evaluates the law afresh) would then not be an unbroken run's."""
+    te_arg = phase + mp[P_TE_PHASE]
+    sin_te = math.sin(te_arg)
+    cos_te = math.cos(te_arg)
+    return sin_te, cos_te, mp[P_TE_AMP] * sin_te, mp[P_TE_AMP] * omega * cos_te, tvms_shape(table, phase)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _event_force(jump, slope, curvature, t_since):
+    """A contact event's force model (_event_correction) at ``t_since`` the event (s; negative: before it), N."""
+    return jump + (slope + curvature * t_since) * t_since
+
+
+@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+def _mesh_force_polynomial(mh, cur, prev, prev2, history, side, force, k_mid, k_end, te_mid, te_end, te_rate_mid,
+                           te_rate_end, c_mesh):
+    """The mesh force's share of a step's modal force polynomial, along the nominal line of action: its s and s^2
+    coefficients less those that the extrapolation of its history (mh's force column, the share of each ring row;
+    mh[cur] must hold this step's start) puts there.
+
+    In contact on flank ``side`` (+1 drive, -1 back; 0: apart, no force) the gap (mh's deflection less side times
+    half the backlash) and its rate are extrapolated from their history with the Adams-Bashforth weights that the
+    modal forces use, the force at the step's middle and end is formed from them with the exact stiffness (k_mid,
+    k_end; N/m) and transmission error (te_*: m; te_rate_*: m/s), and the share is minus the parabola through
+    ``force`` (N, at the start) and those two."""
+    p0, p1, p2 = AB_B1[history, 0], AB_B1[history, 1], AB_B1[history, 2]
+    r0, r1, r2 = AB_B2[history, 0], AB_B2[history, 1], AB_B2[history, 2]
+    q0, q1, q2 = mh[cur, M_FORCE], mh[prev, M_FORCE], mh[prev2, M_FORCE]
+    u1 = -(p0 * q0 + p1 * q1 + p2 * q2)
+    u2 = -(r0 * q0 + r1 * q1 + r2 * q2)
+    if side == 0.0:
+        return u1, u2
+    g0 = mh[cur, M_DEFLECTION] - side * mh[cur, M_HALF_BACKLASH]
+    g1 = mh[prev, M_DEFLECTION] - side * mh[prev, M_HALF_BACKLASH]
+    g2 = mh[prev2, M_DEFLECTION] - side * mh[prev2, M_HALF_BACKLASH]
+    gap_b1 = p0 * g0 + p1 * g1 + p2 * g2
+    gap_b2 = r0 * g0 + r1 * g1 + r2 * g2
+    v0 = mh[cur, M_RATE]
+    rate_b1 = p0 * v0 + p1 * mh[prev, M_RATE] + p2 * mh[prev2, M_RATE]
+    rate_b2 = r0 * v0 + r1 * mh[prev, M_RATE] + r2 * mh[prev2, M_RATE]
+    f_mid = (k_mid * (g0 + 0.5 * gap_b1 + 0.25 * gap_b2 - te_mid)
+             + c_mesh * (v0 + 0.5 * rate_b1 + 0.25 * rate_b2 - te_rate_mid))
+    f_end = k_end * (g0 + gap_b1 + gap_b2 - te_end) + c_mesh * (v0 + rate_b1 + rate_b2 - te_rate_end)
+    return u1 + 3.0 * force - 4.0 * f_mid + f_end, u2 - 2.0 * force + 4.0 * f_mid - 2.0 * f_end
 
 
 # The step loop is one function: its helpers are inlined (numba IR) so that nothing is passed through a call per
@@ -286,7 +358,7 @@ STEP_FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
 @njit(cache=True, nogil=True, error_model="numpy")  # nogil: the node records meanwhile
 def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_end_rpm,
               rows, vrows, trows, irows, W, implicit, events, eta, eta_dot, ge_prev, ge_prev2, y_prev, kappa_prev,
-              clock, E, G, event_table, g_static,
+              mesh_history, clock, E, G, event_table, g_static,
               mp, table, bk, bc, bcl, bound, faulty, fp,
               out, strobe_out, capture, captured):
     """Advance the modal state in place.
@@ -302,9 +374,10 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     coefficients (see ModalBasis.propagators), then those to z_k+1 (rows 6, 7).
     The mode axis may carry zero padding (zero rows, propagators and state), which stays zero.
     State kept between calls: eta, eta_dot, ge_prev and ge_prev2 (explicit modal forces of the last two steps),
-    y_prev (the projections at the last step's start), kappa_prev.
-    event_table: (J + 1, 4, modes) propagator columns (G0x, G1x, G0v, G1v) over j h / J, j = 0..J, for the
-    contact events.
+    y_prev (the projections at the last step's start), kappa_prev, mesh_history ((2, N_MESH_HISTORY): the mesh's
+    at the last two steps' starts, columns M_*).
+    event_table: (J + 1, 6, modes) propagator columns (G0x, G1x, G0v, G1v, G2x, G2v) over j h / J, j = 0..J, for
+    the contact events.
     clock: float64[5] = [time (s), mesh phase in [0, 2 pi) (rad), consistent force history (0-2 steps), strobe
     count, mesh periods completed modulo the hunting period (the teeth in contact)].
     faulty: 1 evaluates the force law with the gear faults of ``fp`` (``model.faults.pack_fault_parameters``),
@@ -351,7 +424,8 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     A = np.empty((n_imp, n_imp))
     act = np.empty(n_imp, dtype=np.int64)
     yp = np.empty(N_PROJ)  # local copy of y_prev
-    cp = np.empty(4)  # [contact state, delta, delta', b/2] of the mesh at the step's start
+    cp = np.empty(5)  # [contact state, delta, delta', b/2, stiffness] of the mesh at the step's start
+    mh = np.zeros((3, N_MESH_HISTORY))  # the mesh's history, rows as the ring's
     eta_state = eta  # the modal state is advanced in local copies too
     eta_dot_state = eta_dot
     eta = np.empty(nm)
@@ -364,27 +438,31 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     for i in range(nm):
         ring[1, i] = ge_prev2[i]
         ring[2, i] = ge_prev[i]
+    for m in range(N_MESH_HISTORY):
+        mh[1, m] = mesh_history[1, m]
+        mh[2, m] = mesh_history[0, m]
     bearings_implicit = False
     for c in range(n_imp):
         kappa[c] = kappa_prev[c]
         bearings_implicit |= c > 0 and kappa_prev[c] != 0.0
     return _step_loop(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_end_rpm,
                       rows, vrows, trows, irows, W, implicit, events, eta, eta_dot, ge_prev, ge_prev2, y_prev,
-                      kappa_prev, clock, E, G, event_table, g_static, mp, table, bk, bc, bcl, bound, faulty, fp,
-                      out, strobe_out, capture, captured,
+                      kappa_prev, mesh_history, clock, E, G, event_table, g_static, mp, table, bk, bc, bcl, bound,
+                      faulty, fp, out, strobe_out, capture, captured,
                       y, yd, Q, diag, ys, yds, Qs, diags, tors, fs, fss, gi, gim, ring, corr, eta0, eta_dot0, ei,
-                      edi, zm, z, zend, kappa, rhs, A, act, yp, cp, eta_state, eta_dot_state, bearings_implicit)
+                      edi, zm, z, zend, kappa, rhs, A, act, yp, cp, mh, eta_state, eta_dot_state, bearings_implicit)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=STEP_FASTMATH, _nrt=False)
 def _step_loop(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_end_rpm,
                rows, vrows, trows, irows, W, implicit, events, eta, eta_dot, ge_prev, ge_prev2, y_prev, kappa_prev,
-               clock, E, G, event_table, g_static, mp, table, bk, bc, bcl, bound, faulty, fp,
+               mesh_history, clock, E, G, event_table, g_static, mp, table, bk, bc, bcl, bound, faulty, fp,
                out, strobe_out, capture, captured,
                y, yd, Q, diag, ys, yds, Qs, diags, tors, fs, fss, gi, gim, ring, corr, eta0, eta_dot0, ei, edi, zm,
-               z, zend, kappa, rhs, A, act, yp, cp, eta_state, eta_dot_state, bearings_implicit):
-    """run_chunk's step loop, over the scratch it allocated (the local copies eta, eta_dot, yp and the ring of
-    modal forces hold the state; eta_state and eta_dot_state are the caller's arrays, written at the end)."""
+               z, zend, kappa, rhs, A, act, yp, cp, mh, eta_state, eta_dot_state, bearings_implicit):
+    """run_chunk's step loop, over the scratch it allocated (the local copies eta, eta_dot, yp, the ring of modal
+    forces and the mesh's history mh hold the state; eta_state and eta_dot_state are the caller's arrays, written
+    at the end)."""
     nm = eta.shape[0]
     n_imp = irows.shape[0]
     hunting = fp[F_HUNTING]
@@ -406,13 +484,19 @@ def _step_loop(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_e
     # where they serve its contact events, its strobe and the next step.
     omega_m = TWO_PI * pinion_teeth * (speed_start_rpm + (speed_end_rpm - speed_start_rpm) * 0.5 / n_steps) / 60.0
     _project(rows, vrows, eta, eta_dot, y, yd)
+    # The mesh phase's terms at the step's start (each step evaluates them once, at its end, for the law there and
+    # the next step).
+    sin_now, cos_now, te_now, te_rate_now, shape_now = _phase_terms(phase, omega_m, mp, table)
     if faulty:
         fault_state(periods, phase, omega_m, fp, fs)
-        faulty_forces(y, yd, phase, omega_m, mp, table, bk, bc, bcl, Q, diag, fs[S_STIFFNESS_FACTOR], fs[S_TE],
-                      fs[S_TE_RATE], fs[S_CENTRE_DX], fs[S_CENTRE_DY])
-    else:
-        nonlinear_forces(y, yd, phase, omega_m, mp, table, bk, bc, bcl, Q, diag)
+        faulty_forces_at(y, yd, te_now, te_rate_now, shape_now, mp, bk, bc, bcl, Q, diag, fs[S_STIFFNESS_FACTOR],
+                         fs[S_TE], fs[S_TE_RATE], fs[S_CENTRE_DX], fs[S_CENTRE_DY])
+    else:  # the healthy law: the fault terms are constants, which the compiler folds
+        faulty_forces_at(y, yd, te_now, te_rate_now, shape_now, mp, bk, bc, bcl, Q, diag, 1.0, 0.0, 0.0, 0.0, 0.0)
     omega_law = omega_m
+    omega_half = -1.0  # the speed that cos_half and sin_half (of half a step's mesh angle) were computed at
+    cos_half = sin_half = 0.0
+    te_amp = mp[P_TE_AMP]
     n_inside = 0
     for j in range(12):
         n_inside += abs(y[Y_BEARING + j]) < bcl[j]
@@ -421,12 +505,14 @@ def _step_loop(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_e
         speed = speed_start_rpm + (speed_end_rpm - speed_start_rpm) * (k + 0.5) / n_steps
         omega_m = TWO_PI * pinion_teeth * speed / 60.0
         if omega_m != omega_law:  # a speed ramp: the law's transmission-error rate moved
+            sin_now, cos_now, te_now, te_rate_now, shape_now = _phase_terms(phase, omega_m, mp, table)
             if faulty:
                 fault_state(periods, phase, omega_m, fp, fs)
-                faulty_forces(y, yd, phase, omega_m, mp, table, bk, bc, bcl, Q, diag, fs[S_STIFFNESS_FACTOR],
-                              fs[S_TE], fs[S_TE_RATE], fs[S_CENTRE_DX], fs[S_CENTRE_DY])
+                faulty_forces_at(y, yd, te_now, te_rate_now, shape_now, mp, bk, bc, bcl, Q, diag,
+                                 fs[S_STIFFNESS_FACTOR], fs[S_TE], fs[S_TE_RATE], fs[S_CENTRE_DX], fs[S_CENTRE_DY])
             else:
-                nonlinear_forces(y, yd, phase, omega_m, mp, table, bk, bc, bcl, Q, diag)
+                faulty_forces_at(y, yd, te_now, te_rate_now, shape_now, mp, bk, bc, bcl, Q, diag, 1.0, 0.0, 0.0, 0.0,
+                                 0.0)
             omega_law = omega_m
         if capture:  # the sensors' input: the journals' motion and the gears' rotation at the step's start
             for j in range(N_CAPTURE_BEARINGS):
@@ -458,6 +544,7 @@ def _step_loop(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_e
         cp[1] = diag[D_DELTA]
         cp[2] = diag[D_DELTA_RATE]
         cp[3] = 0.5 * diag[D_BACKLASH]
+        cp[4] = diag[D_STIFFNESS]
         # Split the remainder: the springs it cancels (kappa z rho) go implicit, the rest stays explicit. One
         # pass over the implicit coordinates sets kappa, the active list and Q; where a spring moved between the
         # explicit and implicit parts (rare: kappa changed), the explicit history is made consistent with it.
@@ -503,8 +590,33 @@ def _step_loop(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_e
                     kappa_prev[c] = kappa[c]
                 history = min(history, 1)  # only the last step's force was moved onto the new split
         _modal_force(rows, Q, g_static, ring, cur)
+        # The mesh force's polynomial over the step (_mesh_force_polynomial): the mesh's state at the step's start
+        # joins its history, and in contact the stiffness and transmission error are evaluated at the middle and
+        # the end (the law of the start: its flank and stiffness factor).
+        side = diag[D_STATE]
+        mh[cur, M_DEFLECTION] = diag[D_DELTA] + te_now
+        mh[cur, M_RATE] = diag[D_DELTA_RATE] + te_rate_now
+        mh[cur, M_HALF_BACKLASH] = 0.5 * diag[D_BACKLASH]
+        mh[cur, M_FORCE] = -diag[D_FORCE]
+        # The step's end phase and its functions, which the force law at the end reads too.
         new_phase = phase + omega_m * step
         strobe_here = new_phase >= TWO_PI
+        phase_end = new_phase - TWO_PI if strobe_here else new_phase
+        sin_end, cos_end, te_end, te_rate_end, shape_end = _phase_terms(phase_end, omega_m, mp, table)
+        k_mid = k_end = sin_mid = cos_mid = 0.0
+        if side != 0.0:
+            if omega_m != omega_half:
+                cos_half = math.cos(0.5 * omega_m * step)
+                sin_half = math.sin(0.5 * omega_m * step)
+                omega_half = omega_m
+            sin_mid = sin_now * cos_half + cos_now * sin_half
+            cos_mid = cos_now * cos_half - sin_now * sin_half
+            k_factor = fs[S_STIFFNESS_FACTOR] if faulty else 1.0
+            k_mid = (mp[P_K_MEAN] + mp[P_K_AMP] * tvms_shape(table, phase + 0.5 * omega_m * step)) * k_factor
+            k_end = (mp[P_K_MEAN] + mp[P_K_AMP] * shape_end) * k_factor
+        u1, u2 = _mesh_force_polynomial(mh, cur, prev, prev2, history, side, diag[D_FORCE], k_mid, k_end,
+                                        te_amp * sin_mid, te_end, te_amp * omega_m * cos_mid, te_rate_end,
+                                        mp[P_C_MESH])
         if strobe_here:  # the strobe interpolates between the step's start and end states: keep the start
             for i in range(nm):
                 eta0[i] = eta[i]
@@ -512,9 +624,9 @@ def _step_loop(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_e
         c = act[0] if n_act == 1 else 0
         if n_act == 1:
             s = _advance(eta, eta_dot, ring, cur, prev, prev2, history, irows, c, kappa[c] * z[c], kappa[c] * zm[c],
-                         E, G)
+                         E, G, u1, u2)
         else:  # no spring active, or several (added below)
-            _advance(eta, eta_dot, ring, cur, prev, prev2, history, irows, 0, 0.0, 0.0, E, G)
+            _advance(eta, eta_dot, ring, cur, prev, prev2, history, irows, 0, 0.0, 0.0, E, G, u1, u2)
         if n_act > 1:
             _implicit_force(act, n_act, kappa, z, irows, gi)
             _implicit_force(act, n_act, kappa, zm, irows, gim)
@@ -547,7 +659,6 @@ def _step_loop(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_e
         for r in range(N_PROJ):
             yp[r] = y[r]
         prev_inside = n_inside
-        phase_end = new_phase - TWO_PI if strobe_here else new_phase
         periods_end = periods
         if strobe_here:  # a new tooth pair entered contact
             periods_end = periods + 1.0
@@ -559,10 +670,11 @@ def _step_loop(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_e
         while True:  # twice where a contact event corrected the state
             _project(rows, vrows, eta, eta_dot, y, yd)
             if faulty:
-                faulty_forces(y, yd, phase_end, omega_m, mp, table, bk, bc, bcl, Q, diag, fs[S_STIFFNESS_FACTOR],
-                              fs[S_TE], fs[S_TE_RATE], fs[S_CENTRE_DX], fs[S_CENTRE_DY])
-            else:
-                nonlinear_forces(y, yd, phase_end, omega_m, mp, table, bk, bc, bcl, Q, diag)
+                faulty_forces_at(y, yd, te_end, te_rate_end, shape_end, mp, bk, bc, bcl, Q, diag,
+                                 fs[S_STIFFNESS_FACTOR], fs[S_TE], fs[S_TE_RATE], fs[S_CENTRE_DX], fs[S_CENTRE_DY])
+            else:  # the healthy law: the fault terms are constants, which the compiler folds
+                faulty_forces_at(y, yd, te_end, te_rate_end, shape_end, mp, bk, bc, bcl, Q, diag, 1.0, 0.0, 0.0,
+                                 0.0, 0.0)
             n_inside = 0
             for j in range(12):
                 n_inside += abs(y[Y_BEARING + j]) < bcl[j]
@@ -570,8 +682,9 @@ def _step_loop(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_e
                 break
             # Contact events: a contact that began or ended inside this step. The step ran with the law of its start
             # throughout. The contact's elastic force is continuous at the event and its damping force jumps there; the
-            # force that the step left out (or put in wrongly) is taken as that jump plus the elastic force's slope,
-            # from the crossing fraction theta (where the gap, interpolated along the step, is zero) to the step's end.
+            # force that the step left out (or put in wrongly) is taken as that jump plus the force's slope and, for
+            # the mesh, its curvature (from the gap's acceleration over the step and the stiffness's rate), from the
+            # crossing fraction theta (where the gap, interpolated along the step, is zero) to the step's end.
             # Its response is added to the state, and this step's force and the last one's are moved onto the new law,
             # so that the next steps extrapolate the right history at third order (with only this step's moved, the step
             # after an event is second order, and where contacts change every few steps, as the bearings' in their
@@ -587,10 +700,19 @@ def _step_loop(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_e
                 g_new = side * diag[D_DELTA] - 0.5 * diag[D_BACKLASH]
                 theta = _crossing_fraction(g_old, g_new)
                 rate = cp[2] + theta * (diag[D_DELTA_RATE] - cp[2])
+                accel = (diag[D_DELTA_RATE] - cp[2]) / step
+                k_cross = cp[4] + theta * (diag[D_STIFFNESS] - cp[4])
+                k_rate = (diag[D_STIFFNESS] - cp[4]) / step
                 came = abs(s_new) - abs(s_old)  # +1: contact began, -1: it ended
-                _event_correction(event_table, theta, step, came * mp[P_C_MESH] * rate,
-                                  came * diag[D_STIFFNESS] * rate, rows, Y_A, Y_C, diag[D_COS_PHI], diag[D_SIN_PHI],
-                                  1.0, eta, eta_dot, ring, cur, prev, history > 0)
+                jump = came * mp[P_C_MESH] * rate
+                slope = came * (k_cross * rate + mp[P_C_MESH] * accel)
+                curvature = came * (0.5 * k_cross * accel + k_rate * rate)
+                _event_correction(event_table, theta, step, jump, slope, curvature, rows, Y_A, Y_C, diag[D_COS_PHI],
+                                  diag[D_SIN_PHI], 1.0, eta, eta_dot, ring, cur, prev, history > 0)
+                # The moved forces' mesh share is the new law's too: the event's force model in contact, else none.
+                in_contact = 1.0 if came > 0.0 else 0.0
+                mh[cur, M_FORCE] = -in_contact * _event_force(jump, slope, curvature, -theta * step)
+                mh[prev, M_FORCE] = -in_contact * _event_force(jump, slope, curvature, -(theta + 1.0) * step)
                 event = True
             if n_inside > 0 or prev_inside > 0:
                 for j in range(12):
@@ -603,7 +725,7 @@ def _step_loop(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_e
                         rate = 0.0  # the journal's whole rate (yd reads the dynamic modes only)
                         for i in range(nm):
                             rate += rows[r, i] * eta_dot[i]
-                        _event_correction(event_table, theta, step, came * bc[j] * rate, came * bk[j] * rate,
+                        _event_correction(event_table, theta, step, came * bc[j] * rate, came * bk[j] * rate, 0.0,
                                           rows, r, r, 1.0, 0.0, 0.0, eta, eta_dot, ring, cur, prev, history > 0)
                         event = True
             if not event:
@@ -637,6 +759,7 @@ def _step_loop(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_e
                 return STATUS_STROBE_OVERFLOW, -1, t
         phase = phase_end
         periods = periods_end
+        sin_now, cos_now, te_now, te_rate_now, shape_now = sin_end, cos_end, te_end, te_rate_end, shape_end
     t = t_start + n_steps * step
     clock[1] = phase
     clock[4] = periods
@@ -649,6 +772,9 @@ def _step_loop(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_e
     for i in range(nm):  # hand the force history back in its fixed places
         ge_prev[i] = ring[prev, i]
         ge_prev2[i] = ring[prev2, i]
+    for m in range(N_MESH_HISTORY):
+        mesh_history[0, m] = mh[prev, m]
+        mesh_history[1, m] = mh[prev2, m]
     clock[3] = n_strobe
     # The state handed to the next call must be sane too (a strobe row of the last step came from it).
     bad, status = _check(y, yd, bound)

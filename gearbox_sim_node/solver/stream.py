@@ -125,11 +125,11 @@ class Simulator:
         self.sample_period = 1.0 / self.sample_rate_hz
         self.step = self.sample_period / self.substeps
         self.E, self.G = self.basis.propagators(self.step)
-        # Propagator columns (constant and linear force) over fractions of the step, for the contact events'
-        # correction.
-        event_table = np.zeros((self.EVENT_TABLE_INTERVALS + 1, 4, self.basis.n_modes))
+        # Propagator columns (constant, linear and quadratic force) over fractions of the step, for the contact
+        # events' correction.
+        event_table = np.zeros((self.EVENT_TABLE_INTERVALS + 1, 6, self.basis.n_modes))
         for j in range(1, self.EVENT_TABLE_INTERVALS + 1):
-            event_table[j] = self.basis.propagators(self.step * j / self.EVENT_TABLE_INTERVALS)[1][:, :4].T
+            event_table[j] = self.basis.propagators(self.step * j / self.EVENT_TABLE_INTERVALS)[1].T
         self.rows = np.ascontiguousarray(self.law.P @ self.basis.shapes)
         # The bearings' dampers read the dynamic modes' velocity only. Why: the static-correction modes are light
         # and stiff (29-70 kHz), and an explicit damping force fed back from their own velocity is unstable at the
@@ -188,6 +188,7 @@ class Simulator:
         self.eta, self.eta_dot, self.ge_prev, self.ge_prev2 = (v[:nm] for v in self._modal_state)
         self.y_prev = np.zeros(N_PROJ)
         self.kappa_prev = np.zeros(13)
+        self.mesh_history = np.zeros((2, kernel.N_MESH_HISTORY))
         self.clock = np.zeros(5)
         if initial == "static":
             if self._static_eta is None:  # the model never changes: computed once
@@ -237,13 +238,14 @@ class Simulator:
     def get_state(self) -> dict:
         return {"eta": self.eta.copy(), "eta_dot": self.eta_dot.copy(), "ge_prev": self.ge_prev.copy(),
                 "ge_prev2": self.ge_prev2.copy(), "y_prev": self.y_prev.copy(), "kappa_prev": self.kappa_prev.copy(),
-                "clock": self.clock.copy(),
+                "mesh_history": self.mesh_history.copy(), "clock": self.clock.copy(),
                 "samples_done": self.samples_done, "speed_rpm": self._speed}
 
     def set_state(self, state: dict) -> None:
         self.eta[:], self.eta_dot[:], self.ge_prev[:] = state["eta"], state["eta_dot"], state["ge_prev"]
         self.ge_prev2[:] = state["ge_prev2"]
         self.y_prev[:], self.kappa_prev[:] = state["y_prev"], state["kappa_prev"]
+        self.mesh_history[:] = state["mesh_history"]
         self.clock[:] = state["clock"]
         self.samples_done = state["samples_done"]
         self._speed = state["speed_rpm"]
@@ -334,7 +336,7 @@ class Simulator:
             n_samples, self.substeps, self.step, float(self.pinion_teeth), start, end,
             rows, vrows, trows, irows, self.implicit_coupling, self.IMPLICIT_MODES[self.implicit_contacts],
             int(self.contact_events),
-            eta, eta_dot, ge_prev, ge_prev2, self.y_prev, self.kappa_prev, self.clock, E, G,
+            eta, eta_dot, ge_prev, ge_prev2, self.y_prev, self.kappa_prev, self.mesh_history, self.clock, E, G,
             event_table, g_static, law.mp, law.table, law.bk, law.bc, law.bcl, self.bound, int(self.faulty),
             self.fault_parameters, out, strobes, int(self.sensors is not None), captured)
         if status != kernel.STATUS_OK:
