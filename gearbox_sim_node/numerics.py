@@ -1,5 +1,6 @@
 """Small numerical helpers shared by the FE kernel and the lumped model."""
 
+import numpy as np
 from numba import njit
 
 
@@ -17,6 +18,17 @@ def hermite_slope_weights(theta):
     """Derivative of the cubic Hermite interpolant, times h: h f'(theta) = d00 f0 + d10 h f0' + d01 f1 + d11 h f1'."""
     t2 = theta * theta
     return 6.0 * t2 - 6.0 * theta, 3.0 * t2 - 4.0 * theta + 1.0, -6.0 * t2 + 6.0 * theta, 3.0 * t2 - 2.0 * theta
+
+
+def aligned_zeros(shape, alignment: int = 64) -> np.ndarray:
+    """A float64 array of zeros whose data start on an ``alignment``-byte boundary (a cache line). Why: numpy
+    aligns to 16 bytes only, and the kernel's loops read four modes per AVX2 load; a row that starts off a 32-byte
+    boundary splits loads across cache lines, which moved the kernel's speed by 10-20 % from one Simulator to the
+    next (docs/performance.md)."""
+    n = int(np.prod(shape))
+    buffer = np.zeros(n + alignment // 8)
+    offset = (-buffer.ctypes.data % alignment) // 8
+    return buffer[offset:offset + n].reshape(shape)
 
 
 def drop_stale_cache(dispatcher, dependencies) -> bool:

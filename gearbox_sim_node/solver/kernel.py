@@ -306,6 +306,31 @@ def _phase_terms(phase, omega, mp, table):
     return sin_te, cos_te, mp[P_TE_AMP] * sin_te, mp[P_TE_AMP] * omega * cos_te, tvms_shape(table, phase)
 
 
+@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+def _bearing_event_correction(table, theta, step, jump, slope, rows, r, eta, eta_dot, ring, k, kp, move_last):
+    """:func:`_event_correction` for a bearing's contact event: the direction is its row ``r`` alone and the force
+    model has no curvature, so four of the table's six columns serve (the bearings' events are the common ones)."""
+    n = table.shape[0] - 1
+    tau = (1.0 - theta) * step
+    x = (1.0 - theta) * n
+    j = min(int(x), n - 1)
+    w = x - j
+    ramp = slope * tau
+    back = -(jump - slope * theta * step)
+    back_last = -(jump - slope * (theta + 1.0) * step)
+    for i in range(eta.shape[0]):
+        d = rows[r, i]
+        g0x = (1.0 - w) * table[j, 0, i] + w * table[j + 1, 0, i]
+        g1x = (1.0 - w) * table[j, 1, i] + w * table[j + 1, 1, i]
+        g0v = (1.0 - w) * table[j, 2, i] + w * table[j + 1, 2, i]
+        g1v = (1.0 - w) * table[j, 3, i] + w * table[j + 1, 3, i]
+        eta[i] -= (g0x * jump + g1x * ramp) * d
+        eta_dot[i] -= (g0v * jump + g1v * ramp) * d
+        ring[k, i] += back * d
+        if move_last:
+            ring[kp, i] += back_last * d
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def _event_force(jump, slope, curvature, t_since):
     """A contact event's force model (_event_correction) at ``t_since`` the event (s; negative: before it), N."""
@@ -353,6 +378,18 @@ STEP_FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
 # The step loop is compiled without numba's reference counting (``_nrt=False``): it allocates nothing, and with
 # the counting on, each inlined helper's array arguments cost an atomic increment and decrement per call, which
 # the compiler's pruning leaves in wherever the helper has a loop. run_chunk allocates the scratch and calls it.
+
+
+CACHE_LINE_DOUBLES = 8
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _aligned_empty(rows, n):
+    """An uninitialised (rows, n) float64 scratch array starting on a cache line (numba aligns to 32 bytes only,
+    and a row of the mode axis off a cache line slows the step loop by about 15 %: docs/performance.md)."""
+    buffer = np.empty(rows * n + CACHE_LINE_DOUBLES)
+    offset = (-(buffer.ctypes.data // 8)) % CACHE_LINE_DOUBLES
+    return buffer[offset:offset + rows * n].reshape((rows, n))
 
 
 @njit(cache=True, nogil=True, error_model="numpy")  # nogil: the node records meanwhile
@@ -408,14 +445,16 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     fss = np.zeros(N_FAULT_STATE)
     fs[S_STIFFNESS_FACTOR] = 1.0
     fss[S_STIFFNESS_FACTOR] = 1.0
-    gi = np.zeros(nm)
-    gim = np.zeros(nm)
-    ring = np.empty((3, nm))  # explicit modal forces of the last three steps (rows rotate: cur, prev, prev2)
-    corr = np.empty(nm)
-    eta0 = np.empty(nm)
-    eta_dot0 = np.empty(nm)
-    ei = np.empty(nm)
-    edi = np.empty(nm)
+    gi = _aligned_empty(1, nm)[0]
+    gi[:] = 0.0
+    gim = _aligned_empty(1, nm)[0]
+    gim[:] = 0.0
+    ring = _aligned_empty(3, nm)  # explicit modal forces of the last three steps (rows rotate: cur, prev, prev2)
+    corr = _aligned_empty(1, nm)[0]
+    eta0 = _aligned_empty(1, nm)[0]
+    eta_dot0 = _aligned_empty(1, nm)[0]
+    ei = _aligned_empty(1, nm)[0]
+    edi = _aligned_empty(1, nm)[0]
     zm = np.empty(n_imp)
     z = np.empty(n_imp)
     zend = np.empty(n_imp)
@@ -428,8 +467,8 @@ def run_chunk(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_en
     mh = np.zeros((3, N_MESH_HISTORY))  # the mesh's history, rows as the ring's
     eta_state = eta  # the modal state is advanced in local copies too
     eta_dot_state = eta_dot
-    eta = np.empty(nm)
-    eta_dot = np.empty(nm)
+    eta = _aligned_empty(1, nm)[0]
+    eta_dot = _aligned_empty(1, nm)[0]
     for i in range(nm):
         eta[i] = eta_state[i]
         eta_dot[i] = eta_dot_state[i]
@@ -725,8 +764,8 @@ def _step_loop(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_e
                         rate = 0.0  # the journal's whole rate (yd reads the dynamic modes only)
                         for i in range(nm):
                             rate += rows[r, i] * eta_dot[i]
-                        _event_correction(event_table, theta, step, came * bc[j] * rate, came * bk[j] * rate, 0.0,
-                                          rows, r, r, 1.0, 0.0, 0.0, eta, eta_dot, ring, cur, prev, history > 0)
+                        _bearing_event_correction(event_table, theta, step, came * bc[j] * rate, came * bk[j] * rate,
+                                                  rows, r, eta, eta_dot, ring, cur, prev, history > 0)
                         event = True
             if not event:
                 break

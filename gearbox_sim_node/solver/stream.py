@@ -17,6 +17,7 @@ from ..model.assembly import GearboxModel
 from ..model.config import ConfigError
 from ..model.faults import any_fault, pack_fault_parameters
 from ..model.mesh import dead_zone
+from ..numerics import aligned_zeros
 from . import kernel
 from .forces import N_PROJ, P_COS_PHI0, P_SIN_PHI0, PROJECTION_LABELS, Y_A, Y_B, Y_BEARING, Y_C, ForceLaw
 from .modal import ModalBasis
@@ -170,7 +171,7 @@ class Simulator:
 
     def _pad_modes(self, a: np.ndarray) -> np.ndarray:
         """``a`` with its last (mode) axis zero-padded to the kernel's length."""
-        out = np.zeros(a.shape[:-1] + (self._n_padded,))
+        out = aligned_zeros(a.shape[:-1] + (self._n_padded,))
         out[..., :a.shape[-1]] = a
         return out
 
@@ -184,7 +185,7 @@ class Simulator:
         nm = self.basis.n_modes
         # The kernel works on the padded vectors; eta, eta_dot, ge_prev and ge_prev2 are views of their retained
         # modes.
-        self._modal_state = np.zeros((4, self._n_padded))
+        self._modal_state = aligned_zeros((4, self._n_padded))
         self.eta, self.eta_dot, self.ge_prev, self.ge_prev2 = (v[:nm] for v in self._modal_state)
         self.y_prev = np.zeros(N_PROJ)
         self.kappa_prev = np.zeros(13)
