@@ -71,10 +71,10 @@ load:
 
 solver:
   sample_rate_hz: 20000.0       # output samples per second of simulated time
-  substeps: 6                   # integration steps per output sample (step = 1/(sample_rate*substeps) = 8.33 us):
-                                # the coarsest step whose Poincare error stays under 0.3 % of the DTE p-p up to
-                                # 8000 r/min at this calibrated point (5 substeps: 0.31 %) and whose sweeps classify
-                                # as a 4x finer step's on 95 % of the steps (docs/solver.md)
+  substeps: 4                   # integration steps per output sample (step = 1/(sample_rate*substeps) = 12.5 us):
+                                # the coarsest step whose Poincare error stays under 0.3 % of the DTE p-p from
+                                # 1000 to 8000 r/min at this calibrated point (at most 0.25 %; 3 substeps: 0.44 %)
+                                # and whose sweeps classify as a 4x finer step's on 95 % of the steps (docs/solver.md)
   modal_cutoff_hz: 15000.0      # keep the linear modes below this frequency (the two at 16-17 kHz move no
                                 # figure of the bench: docs/solver.md)...
   implicit_bearings: false      # a separated mesh runs implicitly, a bearing in its clearance explicitly (faster

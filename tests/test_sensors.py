@@ -29,7 +29,7 @@ from gearbox_sim_node.solver.kernel import C_ROTATION, N_CAPTURE, N_CAPTURE_BEAR
 from gearbox_sim_node.solver.stream import Chunk, Simulator, make_simulator
 from presets import PAPER_100NM
 
-STEP_S = 1.0 / 80000.0  # a 12.5 us step (20 kHz x 4 substeps; the default is 10 us)
+STEP_S = 1.0 / 80000.0  # a 12.5 us step (20 kHz x 4 substeps, the default)
 G = sn.G_STANDARD
 # an ideal accelerometer (no mounted resonance, no high-pass, no noise) on a rigid housing
 IDEAL = {"sensors.enabled": True, "sensors.housing_rigid": True, "sensors.accel_mounted_resonance_hz": None,

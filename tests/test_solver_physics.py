@@ -328,12 +328,13 @@ def test_stiff_bearing_damping_stays_stable_with_the_static_correction():
     assert np.isfinite(chunk.data).all()
 
 
-@pytest.mark.parametrize("speed_rpm", [4000.0, 8000.0])
+@pytest.mark.parametrize("speed_rpm", [2000.0, 3000.0, 4000.0, 8000.0])
 def test_the_default_step_keeps_the_poincare_error_under_0_3_percent_in_the_impacting_default(speed_rpm):
     """At the calibrated default the teeth part in every mesh period; the default step's strobes stay within 0.3 %
     of the DTE's peak-to-peak of the same basis at 80 substeps over the bench's horizon (0.0066 s of mesh
-    periods from the static equilibrium). The default 12.5 us leaves 0.28 % at 8000 r/min and 16.7 us (3 substeps)
-    0.66 %, so a coarser default fails this."""
+    periods from the static equilibrium). The default 12.5 us leaves 0.20, 0.25, 0.21 and 0.08 % at 2000, 3000,
+    4000 and 8000 r/min (measured against 96 substeps); 16.7 us (3 substeps) 0.44 and 0.36 % at 2000 and
+    3000 r/min, so a coarser default fails this."""
     model = GearboxModel(load_config())
     n = max(4, int(round(0.0066 * model.geometry.mesh_frequency_hz(speed_rpm))))
     fine = Simulator(model, speed_rpm=speed_rpm, substeps=80).run_mesh_periods(n + 0.5)
