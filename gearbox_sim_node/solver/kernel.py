@@ -261,6 +261,16 @@ def _crossing_fraction(g_start, g_end):
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+def _event_place(table, theta, step):
+    """Where an event at the step fraction ``theta`` falls in the event table ``table`` (J intervals): the interval
+    j, the weight w of its end point, and the time left in the step after the event, tau (s)."""
+    n = table.shape[0] - 1
+    x = (1.0 - theta) * n
+    j = min(int(x), n - 1)
+    return j, x - j, (1.0 - theta) * step
+
+
+@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
 def _event_correction(table, theta, step, jump, slope, curvature, rows, r0, r1, c0, c1, c2, eta, eta_dot, ring,
                       k, kp, move_last):
     """A contact event inside a step, at its fraction ``theta``: the generalised force that the step left out,
@@ -270,11 +280,7 @@ def _event_correction(table, theta, step, jump, slope, curvature, rows, r0, r1, 
     own (ring[k]) by dQ(-theta h) and, with ``move_last``, the last step's (ring[kp]) by dQ(-(theta + 1) h), so
     that the extrapolation stays third order after the event. table[j] = (G0x, G1x, G0v, G1v, G2x, G2v)(j h / J):
     propagator columns of a force g0 + g1 s + g2 s^2 over that length, interpolated linearly in between."""
-    n = table.shape[0] - 1
-    tau = (1.0 - theta) * step
-    x = (1.0 - theta) * n
-    j = min(int(x), n - 1)
-    w = x - j
+    j, w, tau = _event_place(table, theta, step)
     ramp = slope * tau
     bend = curvature * tau * tau
     back = _event_force(jump, slope, curvature, -theta * step)
@@ -310,11 +316,7 @@ def _phase_terms(phase, omega, mp, table):
 def _bearing_event_correction(table, theta, step, jump, slope, rows, r, eta, eta_dot, ring, k, kp, move_last):
     """:func:`_event_correction` for a bearing's contact event: the direction is its row ``r`` alone and the force
     model has no curvature, so four of the table's six columns serve (the bearings' events are the common ones)."""
-    n = table.shape[0] - 1
-    tau = (1.0 - theta) * step
-    x = (1.0 - theta) * n
-    j = min(int(x), n - 1)
-    w = x - j
+    j, w, tau = _event_place(table, theta, step)
     ramp = slope * tau
     back = -(jump - slope * theta * step)
     back_last = -(jump - slope * (theta + 1.0) * step)
