@@ -20,7 +20,10 @@ def hermite_slope_weights(theta):
     return 6.0 * t2 - 6.0 * theta, 3.0 * t2 - 4.0 * theta + 1.0, -6.0 * t2 + 6.0 * theta, 3.0 * t2 - 2.0 * theta
 
 
-def aligned_zeros(shape, alignment: int = 64) -> np.ndarray:
+CACHE_LINE_BYTES = 64  # x86-64
+
+
+def aligned_zeros(shape, alignment: int = CACHE_LINE_BYTES) -> np.ndarray:
     """A float64 array of zeros whose data start on an ``alignment``-byte boundary (a cache line). Why: numpy
     aligns to 16 bytes only, and the kernel's loops read four modes per AVX2 load; a row that starts off a 32-byte
     boundary splits loads across cache lines, which moved the kernel's speed by 10-20 % from one Simulator to the

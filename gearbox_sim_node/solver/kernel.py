@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit
 
 from ..model.tvms import tvms_shape
-from ..numerics import drop_stale_cache, hermite_slope_weights, hermite_weights
+from ..numerics import CACHE_LINE_BYTES, drop_stale_cache, hermite_slope_weights, hermite_weights
 from .forces import (
     D_BACKLASH,
     D_COS_PHI,
@@ -312,6 +312,17 @@ def _phase_terms(phase, omega, mp, table):
     return sin_te, cos_te, mp[P_TE_AMP] * sin_te, mp[P_TE_AMP] * omega * cos_te, tvms_shape(table, phase)
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _law_at(faulty, y, yd, te, te_rate, shape, mp, bk, bc, bcl, Q, diag, fs):
+    """The force law at the step loop's phase terms (:func:`_phase_terms`): with the gear faults of the fault state
+    ``fs`` where ``faulty``, else the healthy law, whose fault terms are constants that the compiler folds."""
+    if faulty:
+        faulty_forces_at(y, yd, te, te_rate, shape, mp, bk, bc, bcl, Q, diag, fs[S_STIFFNESS_FACTOR], fs[S_TE],
+                         fs[S_TE_RATE], fs[S_CENTRE_DX], fs[S_CENTRE_DY])
+    else:
+        faulty_forces_at(y, yd, te, te_rate, shape, mp, bk, bc, bcl, Q, diag, 1.0, 0.0, 0.0, 0.0, 0.0)
+
+
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
 def _bearing_event_correction(table, theta, step, jump, slope, rows, r, eta, eta_dot, ring, k, kp, move_last):
     """:func:`_event_correction` for a bearing's contact event: the direction is its row ``r`` alone and the force
@@ -382,7 +393,7 @@ STEP_FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
 # the compiler's pruning leaves in wherever the helper has a loop. run_chunk allocates the scratch and calls it.
 
 
-CACHE_LINE_DOUBLES = 8
+CACHE_LINE_DOUBLES = CACHE_LINE_BYTES // 8
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -530,10 +541,7 @@ def _step_loop(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_e
     sin_now, cos_now, te_now, te_rate_now, shape_now = _phase_terms(phase, omega_m, mp, table)
     if faulty:
         fault_state(periods, phase, omega_m, fp, fs)
-        faulty_forces_at(y, yd, te_now, te_rate_now, shape_now, mp, bk, bc, bcl, Q, diag, fs[S_STIFFNESS_FACTOR],
-                         fs[S_TE], fs[S_TE_RATE], fs[S_CENTRE_DX], fs[S_CENTRE_DY])
-    else:  # the healthy law: the fault terms are constants, which the compiler folds
-        faulty_forces_at(y, yd, te_now, te_rate_now, shape_now, mp, bk, bc, bcl, Q, diag, 1.0, 0.0, 0.0, 0.0, 0.0)
+    _law_at(faulty, y, yd, te_now, te_rate_now, shape_now, mp, bk, bc, bcl, Q, diag, fs)
     omega_law = omega_m
     omega_half = -1.0  # the speed that cos_half and sin_half (of half a step's mesh angle) were computed at
     cos_half = sin_half = 0.0
@@ -549,11 +557,7 @@ def _step_loop(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_e
             sin_now, cos_now, te_now, te_rate_now, shape_now = _phase_terms(phase, omega_m, mp, table)
             if faulty:
                 fault_state(periods, phase, omega_m, fp, fs)
-                faulty_forces_at(y, yd, te_now, te_rate_now, shape_now, mp, bk, bc, bcl, Q, diag,
-                                 fs[S_STIFFNESS_FACTOR], fs[S_TE], fs[S_TE_RATE], fs[S_CENTRE_DX], fs[S_CENTRE_DY])
-            else:
-                faulty_forces_at(y, yd, te_now, te_rate_now, shape_now, mp, bk, bc, bcl, Q, diag, 1.0, 0.0, 0.0, 0.0,
-                                 0.0)
+            _law_at(faulty, y, yd, te_now, te_rate_now, shape_now, mp, bk, bc, bcl, Q, diag, fs)
             omega_law = omega_m
         if capture:  # the sensors' input: the journals' motion and the gears' rotation at the step's start
             for j in range(N_CAPTURE_BEARINGS):
@@ -710,12 +714,7 @@ def _step_loop(n_samples, substeps, step, pinion_teeth, speed_start_rpm, speed_e
             fault_state(periods_end, phase_end, omega_m, fp, fs)
         while True:  # twice where a contact event corrected the state
             _project(rows, vrows, eta, eta_dot, y, yd)
-            if faulty:
-                faulty_forces_at(y, yd, te_end, te_rate_end, shape_end, mp, bk, bc, bcl, Q, diag,
-                                 fs[S_STIFFNESS_FACTOR], fs[S_TE], fs[S_TE_RATE], fs[S_CENTRE_DX], fs[S_CENTRE_DY])
-            else:  # the healthy law: the fault terms are constants, which the compiler folds
-                faulty_forces_at(y, yd, te_end, te_rate_end, shape_end, mp, bk, bc, bcl, Q, diag, 1.0, 0.0, 0.0,
-                                 0.0, 0.0)
+            _law_at(faulty, y, yd, te_end, te_rate_end, shape_end, mp, bk, bc, bcl, Q, diag, fs)
             n_inside = 0
             for j in range(12):
                 n_inside += abs(y[Y_BEARING + j]) < bcl[j]
